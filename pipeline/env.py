@@ -1,0 +1,198 @@
+"""``GuidedLunarLander-v0``: Lunar Lander that must fly a path of regions given in words."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium.envs.box2d.lunar_lander import FPS, LunarLander
+from gymnasium.utils import EzPickle
+
+from pipeline.lexicon import Lexicon, Path, default_lexicon
+from pipeline.regions import REGION_H, WORLD_H
+from pipeline.render import FrameRenderer
+from pipeline.reward import LanderState, PaperReward
+from pipeline.suites import training_paths
+
+DEFAULT_LANGUAGES = ("en", "te", "ta", "ml")  # the paper's four
+TOP_MARGIN = REGION_H / 2  # the lander may rise this far above the screen before it counts as out
+PARTICLE_AGEING = 0.15  # life an engine particle loses per step (Gymnasium ages them in render())
+
+PathSpec = str | Path | Sequence[str]
+
+
+class GuidedLunarLander(LunarLander):
+    r"""Continuous Lunar Lander that must pass through a path of screen regions, then land.
+
+    ## Description
+    The screen of Gymnasium's ``LunarLander`` (600 x 400 pixels, 20 x 13.3 world units) is split
+    into a 3x3 grid of regions (``pipeline.regions``). Each episode has a *path*: a sequence of
+    regions written in words, one language per waypoint (English, Telugu, Tamil, Malayalam: the
+    lexicon in ``pipeline/data/lexicon.json``). The lander starts in top center, must enter each
+    waypoint's region in order, and land on the pad in bottom center. This is the environment of
+    the paper "Improving Reinforcement Learning Agent Training using Text-based Guidance"; the
+    details it leaves open are fixed here and marked *(choice)*.
+
+    ## Paths
+    ``paths`` is the catalogue ``reset`` draws from, uniformly at random. Each entry is an
+    instruction string (``"top center, మధ్య కేంద్రం, கீழ் மையம்"``), a parsed
+    :class:`~pipeline.lexicon.Path`, or a route of canonical region names that is written in each
+    of ``languages``. By default the catalogue is the paper's 9 training routes written in each of
+    ``languages`` (default: ``en, te, ta, ml``, 36 paths). ``reset(options={"instruction": ...})``
+    flies the given instruction instead. Instructions are checked when given, before any physics
+    runs: an invalid one raises :class:`~pipeline.lexicon.InstructionError`.
+
+    ## Action space
+    ``Box(-1, 1, (2,), float32)``, LunarLander's continuous throttles: main engine (off below 0,
+    50%..100% from 0 to 1) and lateral boosters (off within +-0.5).
+
+    ## Observation space
+    LunarLander's 8 sensors, ``Box(8,)``: position x, y, velocity x, y, angle, angular velocity, leg
+    contacts. The path is not in the observation: the text and image embeddings that tell the
+    agent where to go are added by a wrapper (``pipeline.guidance``).
+
+    ## Rewards (``pipeline.reward``, SPEC section 5)
+    The target ``T`` is the next unreached waypoint. Each step:
+
+    - **progress**: 0 if the lander moved closer to ``T``'s reference point (its region's center;
+      the pad for the final waypoint) by at least 0.001 units, and is in the region of ``T`` or of
+      the last reached waypoint; otherwise -1 (moved away, stood still, or deviated). At most -1
+      per step. Progress is measured to the target the step was flying to *(choice)*.
+    - **tilt**: ``-(|angle| - 45°) / 45°`` per step beyond 45 degrees: -1 at 90 degrees, -3 upside
+      down *(choice: the paper gives no formula)*.
+    - **legs**: +100 for each leg on the pad, paid once the landing *holds*: every waypoint reached
+      and both legs on the pad for 25 consecutive steps (0.5 s) *(choice)*. Read literally, the
+      paper pays each leg on first touch, which makes a crash-landing worth +100 net (an agent finds
+      that: SPEC section 8); here a crash after touchdown earns no leg reward, so it scores -100
+      against +200 for a soft landing.
+    - **early landing**: -20, once per episode, when a leg touches the ground before every waypoint
+      but the final one was reached. The episode goes on: the lander may lift off and resume the
+      path *(choice)*.
+    - **crash**: -100 when the body touches the ground or the lander leaves the screen
+      (LunarLander's own rule, not in the paper).
+
+    ## Episode end
+    - *success*: every waypoint reached in order and the landing holds (above); the episode ends
+      there rather than waiting for Box2D to put the body to sleep, which would cost -1 per
+      still-standing step *(choice)*;
+    - *crash*: the body touches the ground;
+    - *out of screen*: the lander's center leaves the screen sideways, or rises more than half a
+      region height above the top *(choice: it starts at the top edge and the initial push may lift
+      it a little)*;
+    - *at rest*: Box2D puts the lander to sleep away from a successful landing;
+    - *truncation*: 1000 steps (``TimeLimit`` added by ``gymnasium.make``).
+
+    ## Info
+    Every step: ``path`` (the instruction), ``target`` (its text, normalized), ``target_language``,
+    ``target_region``, ``region`` (where the lander is), ``waypoints_reached`` (the start counts),
+    ``path_length``, ``is_success`` (True only on the step a successful episode ends) and
+    ``reward_terms`` (the reward by term).
+
+    ## Rendering
+    ``render_mode="rgb_array"``: ``render()`` returns the paper's 200 x 300 RGB frame with the grid
+    (``pipeline.render``), drawn with OpenCV, not pygame. Engine particles (decoration only, no
+    effect on the lander) exist only when a render mode is set, as in LunarLander; they age each
+    step here, so ``render()`` has no side effects.
+
+    ## Arguments
+    ``gym.make("GuidedLunarLander-v0", paths=None, languages=None, render_mode=None)``.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+
+    def __init__(
+        self,
+        paths: Sequence[PathSpec] | None = None,
+        languages: Sequence[str] | None = None,
+        render_mode: str | None = None,
+        lexicon: Lexicon | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use one of {self.metadata['render_modes']}")
+        super().__init__(render_mode=render_mode, continuous=True)
+        EzPickle.__init__(self, paths=paths, languages=languages, render_mode=render_mode, lexicon=lexicon)
+        self.lexicon = lexicon or default_lexicon()
+        self.languages = self.lexicon.check_languages(languages or DEFAULT_LANGUAGES)
+        if paths is None:
+            self.paths = training_paths(self.languages, self.lexicon)
+        else:
+            self.paths = [p for spec in paths for p in self._as_paths(spec)]
+            if not self.paths:
+                raise ValueError("paths is empty: give at least one path, or None for the training paths")
+        self.path: Path | None = None
+        self.reward_fn = PaperReward()
+        self._episode_started = False
+        self._renderer = FrameRenderer()
+
+    def _as_paths(self, spec: PathSpec) -> list[Path]:
+        if isinstance(spec, Path):
+            return [self.lexicon.path(spec.waypoints)]
+        if isinstance(spec, str):
+            return [self.lexicon.parse(spec)]
+        return [self.lexicon.make_path(list(spec), lang) for lang in self.languages]
+
+    @property
+    def progress(self):
+        """The episode's :class:`~pipeline.reward.PathProgress` (target, waypoints reached)."""
+        return self.reward_fn.progress
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        instruction = (options or {}).get("instruction")
+        chosen = self._as_paths(instruction)[0] if instruction is not None else None
+        self._episode_started = False  # LunarLander.reset takes one physics step of its own
+        observation, _ = super().reset(seed=seed)
+        self.path = chosen or self.paths[int(self.np_random.integers(len(self.paths)))]
+        state = self.lander_state(observation)
+        self.reward_fn.reset(self.path, state)
+        self._episode_started = True
+        return observation, self._info(state, {}, success=False)
+
+    def step(self, action):
+        observation, _, _, _, _ = super().step(action)
+        if not self._episode_started:
+            return observation, 0.0, False, False, {}
+        if self.render_mode is not None:
+            for particle in self.particles:
+                particle.ttl -= PARTICLE_AGEING
+            self._clean_particles(False)
+        state = self.lander_state(observation)
+        outcome = self.reward_fn.step(state)
+        info = self._info(state, vars(outcome.terms), success=outcome.success)
+        return observation, outcome.terms.total, outcome.terminated, False, info
+
+    def lander_state(self, observation: np.ndarray) -> LanderState:
+        """The reward's view of the lander (``observation`` is LunarLander's sensor vector)."""
+        position = self.lander.position
+        contact = (self.legs[0].ground_contact, self.legs[1].ground_contact)
+        x1, x2 = self.helipad_x1, self.helipad_x2
+        on_pad = tuple(c and x1 <= leg.position[0] <= x2 for c, leg in zip(contact, self.legs))
+        return LanderState(
+            x=position[0],
+            y=position[1],
+            angle=self.lander.angle,
+            legs_contact=contact,
+            legs_on_pad=on_pad,
+            crashed=self.game_over,
+            out_of_screen=abs(observation[0]) >= 1.0 or position[1] > WORLD_H + TOP_MARGIN,
+            asleep=not self.lander.awake,
+        )
+
+    def _info(self, state: LanderState, terms: dict, success: bool) -> dict:
+        progress = self.reward_fn.progress
+        target = progress.target
+        return {
+            "path": self.path.instruction,
+            "target": target.text,
+            "target_language": target.language,
+            "target_region": target.region,
+            "region": state.region,
+            "waypoints_reached": progress.reached,
+            "path_length": len(self.path),
+            "is_success": success,
+            "reward_terms": terms,
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return super().render()  # Gymnasium's warning about the missing render mode
+        return self._renderer(self)

@@ -1,0 +1,242 @@
+"""The instruction language: region phrases per language, text normalization, the path parser.
+
+An instruction is a comma-separated list of waypoints, each a region phrase in any language of
+the lexicon, e.g. ``"top center, మధ్య కేంద్రం, கீழ் மையம்"``. The phrases live in
+``data/lexicon.json`` (paper Table 7), so adding a language is a data change.
+
+Normalization, applied to instructions and to the lexicon alike:
+
+* Unicode NFC, so precomposed and decomposed spellings compare equal;
+* Malayalam chillu letters written the pre-Unicode-5.1 way (consonant + virama + ZWJ) become the
+  atomic chillu code points the lexicon uses;
+* case folding (only Latin text has case among the lexicon's scripts);
+* runs of whitespace collapse to one space, and the ends are stripped.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+import unicodedata
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+from pathlib import Path as FilePath
+
+from pipeline.regions import GOAL_REGION, REGIONS, START_REGION
+
+WAYPOINT_SEPARATOR = ","
+CLOSEST_MATCHES = 3  # how many valid phrases an unknown-phrase error suggests
+
+_ZWJ = "\u200d"
+_VIRAMA_ML = "\u0d4d"
+# Atomic chillu letters and the consonant each one is the dead form of (Unicode 5.1, table 9-17).
+_CHILLU_OF_CONSONANT = {
+    "\u0d23": "\u0d7a",  # ṇa -> chillu ṇ
+    "\u0d28": "\u0d7b",  # na -> chillu n
+    "\u0d30": "\u0d7c",  # ra -> chillu rr
+    "\u0d32": "\u0d7d",  # la -> chillu l
+    "\u0d33": "\u0d7e",  # ḷa -> chillu ll
+    "\u0d15": "\u0d7f",  # ka -> chillu k
+}
+
+
+class InstructionError(ValueError):
+    """An instruction that does not describe a valid path; the message says what to fix."""
+
+
+def normalize(text: str) -> str:
+    """Return ``text`` in the canonical form the lexicon is compared in (see module docstring)."""
+    text = unicodedata.normalize("NFC", text)
+    if _ZWJ in text:
+        for consonant, chillu in _CHILLU_OF_CONSONANT.items():
+            text = text.replace(consonant + _VIRAMA_ML + _ZWJ, chillu)
+    return " ".join(text.casefold().split())
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """One waypoint of a path: the region it names and how it was written."""
+
+    region: str
+    """Canonical region name, e.g. ``"top center"`` (see :attr:`Lexicon.regions`)."""
+    language: str
+    """ISO 639-1 code of the language the waypoint was written in."""
+    text: str
+    """The waypoint's text, normalized."""
+
+
+@dataclass(frozen=True)
+class Path:
+    """A parsed instruction: the waypoints the lander must pass through, in order."""
+
+    waypoints: tuple[Waypoint, ...]
+
+    @property
+    def regions(self) -> tuple[str, ...]:
+        return tuple(w.region for w in self.waypoints)
+
+    @property
+    def languages(self) -> tuple[str, ...]:
+        return tuple(w.language for w in self.waypoints)
+
+    @property
+    def instruction(self) -> str:
+        """The path written back as an instruction (normalized text, ``", "`` between waypoints)."""
+        return (WAYPOINT_SEPARATOR + " ").join(w.text for w in self.waypoints)
+
+    def __len__(self) -> int:
+        return len(self.waypoints)
+
+    def __str__(self) -> str:
+        return self.instruction
+
+
+class Lexicon:
+    """Region phrases per language and the parser from instructions to :class:`Path`.
+
+    :param data: the lexicon document (the structure of ``data/lexicon.json``).
+    """
+
+    def __init__(self, data: dict) -> None:
+        self.regions: tuple[str, ...] = REGIONS
+        self.start_region: str = START_REGION
+        self.goal_region: str = GOAL_REGION
+        self.language_names: dict[str, str] = {}
+        self._phrases: dict[str, dict[str, str]] = {}  # language -> region -> normalized phrase
+        self._lookup: dict[str, tuple[str, str]] = {}  # normalized phrase -> (region, language)
+        for code, entry in data["languages"].items():
+            phrases = entry["phrases"]
+            missing = set(self.regions) - set(phrases)
+            unknown = set(phrases) - set(self.regions)
+            if missing or unknown:
+                raise ValueError(
+                    f"lexicon language {code!r}: missing regions {sorted(missing)}, "
+                    f"unknown regions {sorted(unknown)}"
+                )
+            self.language_names[code] = entry["name"]
+            self._phrases[code] = {r: normalize(p) for r, p in phrases.items()}
+            for region, phrase in self._phrases[code].items():
+                if phrase in self._lookup and self._lookup[phrase][0] != region:
+                    raise ValueError(f"lexicon phrase {phrase!r} names two regions")
+                # A phrase shared by two languages (none today) keeps the first language listed.
+                self._lookup.setdefault(phrase, (region, code))
+
+    @classmethod
+    def from_file(cls, path: str | FilePath) -> Lexicon:
+        with open(path, encoding="utf-8") as f:
+            return cls(json.load(f))
+
+    @property
+    def languages(self) -> tuple[str, ...]:
+        return tuple(self._phrases)
+
+    def check_languages(self, languages: Iterable[str]) -> tuple[str, ...]:
+        """Return ``languages`` as a tuple, or raise naming the valid codes."""
+        languages = tuple(languages)
+        unknown = [code for code in languages if code not in self._phrases]
+        if unknown or not languages:
+            raise InstructionError(
+                f"unknown language(s) {unknown or '(none given)'}; "
+                f"valid languages: {', '.join(self.languages)}"
+            )
+        return languages
+
+    def check_region(self, region: str) -> str:
+        if region not in self.regions:
+            raise InstructionError(
+                f"unknown region {region!r}; valid regions: {', '.join(self.regions)}"
+            )
+        return region
+
+    def phrase(self, region: str, language: str) -> str:
+        """The normalized phrase for ``region`` in ``language``."""
+        self.check_languages([language])
+        return self._phrases[language][self.check_region(region)]
+
+    def phrases(self, language: str) -> dict[str, str]:
+        """All region phrases of ``language``, region -> normalized phrase, in region order."""
+        self.check_languages([language])
+        return dict(self._phrases[language])
+
+    def waypoint(self, text: str) -> Waypoint:
+        """Look up one waypoint phrase; an unknown phrase names the closest valid ones."""
+        phrase = normalize(text)
+        if phrase not in self._lookup:
+            close = difflib.get_close_matches(phrase, self._lookup, n=CLOSEST_MATCHES, cutoff=0.0)
+            raise InstructionError(
+                f"unknown waypoint {text.strip()!r}; closest valid phrases: "
+                + ", ".join(f"{c!r} ({self._lookup[c][1]}: {self._lookup[c][0]})" for c in close)
+            )
+        region, language = self._lookup[phrase]
+        return Waypoint(region=region, language=language, text=phrase)
+
+    def parse(self, instruction: str) -> Path:
+        """Parse an instruction into a :class:`Path`, checking that it is a valid path.
+
+        A valid path starts at the start region (top center), ends at the goal region
+        (bottom center), and never names the same region twice in a row.
+
+        :raises InstructionError: with a message that says what is wrong.
+        """
+        if not isinstance(instruction, str) or not normalize(instruction):
+            raise InstructionError(
+                "empty instruction; write waypoints separated by commas, e.g. "
+                f"{self.start_region!r}, ..., {self.goal_region!r}"
+            )
+        parts = instruction.split(WAYPOINT_SEPARATOR)
+        for position, part in enumerate(parts, start=1):
+            if not normalize(part):
+                raise InstructionError(
+                    f"empty waypoint at position {position} of {instruction!r} (two commas in a row?)"
+                )
+        return self.path(self.waypoint(part) for part in parts)
+
+    def path(self, waypoints: Iterable[Waypoint]) -> Path:
+        """Check a sequence of waypoints and return it as a :class:`Path`."""
+        waypoints = tuple(waypoints)
+        if not waypoints:
+            raise InstructionError("empty path: it needs at least a start and a goal waypoint")
+        if waypoints[0].region != self.start_region:
+            raise InstructionError(
+                f"a path must start at {self.start_region!r}, not {waypoints[0].region!r} "
+                f"(written {waypoints[0].text!r})"
+            )
+        if waypoints[-1].region != self.goal_region:
+            raise InstructionError(
+                f"a path must end at {self.goal_region!r} (the landing pad), "
+                f"not {waypoints[-1].region!r} (written {waypoints[-1].text!r})"
+            )
+        for position, (a, b) in enumerate(zip(waypoints, waypoints[1:]), start=2):
+            if a.region == b.region:
+                raise InstructionError(
+                    f"waypoints {position - 1} and {position} both name {a.region!r} "
+                    f"({a.text!r}, {b.text!r}); consecutive waypoints must differ"
+                )
+        return Path(waypoints)
+
+    def make_path(self, regions: Sequence[str], languages: str | Sequence[str]) -> Path:
+        """Write a path from its regions, in one language or one language per waypoint."""
+        if isinstance(languages, str):
+            languages = [languages] * len(regions)
+        if len(languages) != len(regions):
+            raise InstructionError(
+                f"{len(regions)} regions but {len(languages)} languages: give one per waypoint"
+            )
+        return self.path(
+            Waypoint(region=r, language=lang, text=self.phrase(r, lang))
+            for r, lang in zip(regions, languages)
+        )
+
+
+@cache
+def default_lexicon() -> Lexicon:
+    """The lexicon shipped with the package (``pipeline/data/lexicon.json``)."""
+    source = resources.files("pipeline").joinpath("data/lexicon.json")
+    return Lexicon(json.loads(source.read_text(encoding="utf-8")))
+
+
+def parse_instruction(instruction: str) -> Path:
+    """Parse ``instruction`` with the default lexicon (see :meth:`Lexicon.parse`)."""
+    return default_lexicon().parse(instruction)

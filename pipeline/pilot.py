@@ -1,0 +1,101 @@
+"""A scripted pilot that flies any valid path of ``GuidedLunarLander`` and lands on the pad.
+
+It is the oracle baseline trained agents are compared with, and what flies the lander to collect
+frames for the encoder dataset. It reads the true physics state (position, velocity, angle), the
+current target waypoint and the terrain, so it is a privileged controller, not a learned one.
+
+Control is a cascade: the position error to an aim point gives a desired velocity, the velocity
+error a desired acceleration; the main engine supplies that acceleration plus gravity along the
+body axis, and the side engines turn the body towards the tilt the acceleration needs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from pipeline.env import GuidedLunarLander
+from pipeline.regions import LANDED_Y, PAD_X, WORLD_W, region_bounds, region_center
+
+GRAVITY = 10.0  # LunarLander's default |gravity|
+MAIN_ENGINE_ACCEL = 18.4  # m/s^2 at full throttle (measured: MAIN_ENGINE_POWER impulse / mass)
+MAX_TILT = 0.45  # rad; beyond it the pilot would trade height for speed
+POSITION_GAIN = 1.2  # 1/s: desired speed per unit of distance
+VELOCITY_GAIN = 3.0  # 1/s: desired acceleration per unit of speed error
+MAX_SPEED_X, MAX_SPEED_Y = 4.0, 3.0  # world units / s
+TERRAIN_CLEARANCE = 1.6  # world units kept above the highest terrain between lander and aim
+REGION_INSET = 0.25  # share of a region's size the aim point keeps away from its borders
+HOVER_ABOVE_PAD = 1.5  # height above the landed position from which the pilot descends
+ALIGN_TOLERANCE = 0.35  # world units off the pad's center at which the descent may start
+DESCENT_SPEED = 0.45  # m/s at touchdown; faster higher up (DESCENT_RATE per unit of height)
+DESCENT_RATE = 0.9
+TOUCHDOWN_SPEED = 0.3  # m/s; a faster fall after first contact is braked
+NOISE_FADE_HEIGHT = 2.0  # world units above the landed height below which action noise fades out
+ANGLE_GAIN, ANGULAR_VELOCITY_GAIN = 10.0, 8.0  # Gymnasium's heuristic lander's attitude gains
+
+
+class ScriptedPilot:
+    """Flies the env's current path: each waypoint's region in order, then a soft landing.
+
+    :param noise: standard deviation of Gaussian noise added to both throttles (for diverse data).
+    :param seed: seed of the noise generator.
+    """
+
+    def __init__(self, noise: float = 0.0, seed: int | None = None) -> None:
+        self.noise = noise
+        self.rng = np.random.default_rng(seed)
+
+    def aim_point(self, env: GuidedLunarLander) -> tuple[float, float, bool]:
+        """Where to fly now, and whether this is the final descent onto the pad."""
+        progress = env.progress
+        x = env.lander.position[0]
+        if progress.ready_to_land:
+            if abs(x - PAD_X) < ALIGN_TOLERANCE:
+                return PAD_X, LANDED_Y, True
+            return PAD_X, max(LANDED_Y + HOVER_ABOVE_PAD, terrain_height(env, x, PAD_X) + TERRAIN_CLEARANCE), False
+        cx, cy = region_center(progress.target.region)
+        x_min, x_max, y_min, y_max = region_bounds(progress.target.region)
+        safe_y = terrain_height(env, x, cx) + TERRAIN_CLEARANCE
+        inset = REGION_INSET * (y_max - y_min)
+        return cx, min(max(cy, safe_y), y_max - inset), False
+
+    def act(self, env: GuidedLunarLander) -> np.ndarray:
+        """The action for the env's current state (float32, shape (2,))."""
+        lander = env.lander
+        x, y = lander.position
+        vx, vy = lander.linearVelocity
+        angle, angular_velocity = lander.angle, lander.angularVelocity
+        aim_x, aim_y, descending = self.aim_point(env)
+
+        want_vx = float(np.clip(POSITION_GAIN * (aim_x - x), -MAX_SPEED_X, MAX_SPEED_X))
+        if descending:
+            want_vy = -(DESCENT_SPEED + DESCENT_RATE * max(0.0, y - LANDED_Y))
+            want_vy = max(want_vy, -MAX_SPEED_Y)
+        else:
+            want_vy = float(np.clip(POSITION_GAIN * (aim_y - y), -MAX_SPEED_Y, MAX_SPEED_Y))
+        accel_x = VELOCITY_GAIN * (want_vx - vx)
+        accel_y = VELOCITY_GAIN * (want_vy - vy) + GRAVITY
+        want_angle = float(np.clip(math.atan2(-accel_x, max(accel_y, 1.0)), -MAX_TILT, MAX_TILT))
+        thrust = max(accel_y, 0.0) / max(math.cos(angle), 0.3)
+
+        if env.legs[0].ground_contact or env.legs[1].ground_contact:
+            # On touchdown keep level and only brake a fall that would compress the legs to the body.
+            want_angle = 0.0
+            thrust = VELOCITY_GAIN * max(0.0, -vy - TOUCHDOWN_SPEED) + GRAVITY if vy < -TOUCHDOWN_SPEED else 0.0
+        main = thrust / MAIN_ENGINE_ACCEL  # share of full power
+        main_action = -1.0 if main < 0.25 else 2.0 * max(main, 0.5) - 1.0 + 1e-3
+        side_action = -ANGLE_GAIN * (want_angle - angle) + ANGULAR_VELOCITY_GAIN * angular_velocity * 0.4
+        action = np.array([main_action, side_action], dtype=np.float64)
+        if self.noise:  # fading out near the ground, where a kick would crash the lander
+            fade = min(1.0, max(0.0, y - LANDED_Y) / NOISE_FADE_HEIGHT)
+            action += self.rng.normal(0.0, self.noise * fade, size=2)
+        return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+def terrain_height(env: GuidedLunarLander, x_from: float, x_to: float) -> float:
+    """The highest terrain point between two x positions (inclusive of the chunks they lie in)."""
+    lo, hi = sorted((max(0.0, x_from), min(WORLD_W, x_to)))
+    heights = [p1[1] for p1, p2, *_ in env.sky_polys if p2[0] >= lo and p1[0] <= hi]
+    heights += [p2[1] for p1, p2, *_ in env.sky_polys if p2[0] >= lo and p1[0] <= hi]
+    return max(heights) if heights else 0.0

@@ -1,0 +1,172 @@
+"""Waypoint progress and the paper's reward (paper section 3, made precise in SPEC section 5).
+
+Both are plain Python objects fed with :class:`LanderState` snapshots, so that every reward rule
+can be tested on constructed situations without running Box2D. :class:`GuidedLunarLander`
+(``pipeline.env``) builds the snapshots from its physics and documents the resulting reward.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pipeline.lexicon import Path, Waypoint
+from pipeline.regions import LANDED_Y, PAD_X, region_center, region_of
+
+NO_PROGRESS_PENALTY = -1.0  # per step that does not bring the lander closer to its target
+MIN_PROGRESS = 1e-3  # world units a step must close on the target to count as "closer" (0.05 m/s)
+TILT_FREE = math.pi / 4  # tilt up to 45 degrees costs nothing
+TILT_PENALTY_PER_RADIAN = 1.0 / TILT_FREE  # so -1 per step at 90 degrees, -3 upside down
+LEG_ON_PAD_REWARD = 100.0  # per leg, paid once the landing has held (see SETTLE_STEPS)
+EARLY_LANDING_PENALTY = -20.0  # once, for touching ground before the path is complete
+CRASH_PENALTY = -100.0  # body contact or leaving the screen (LunarLander's own value)
+SETTLE_STEPS = 25  # 0.5 s at 50 FPS with both legs on the pad makes a landing that holds
+
+
+@dataclass(frozen=True)
+class LanderState:
+    """What the reward needs to know of the lander after one physics step."""
+
+    x: float
+    y: float
+    angle: float
+    legs_contact: tuple[bool, bool] = (False, False)
+    """Whether each leg touches the ground (the pad or any terrain)."""
+    legs_on_pad: tuple[bool, bool] = (False, False)
+    """Whether each leg touches the ground between the pad's flags."""
+    crashed: bool = False
+    """The body touched the ground (LunarLander's ``game_over``)."""
+    out_of_screen: bool = False
+    asleep: bool = False
+    """Box2D put the lander to sleep: it rests and no longer moves."""
+
+    @property
+    def region(self) -> str:
+        return region_of(self.x, self.y)
+
+
+class PathProgress:
+    """Tracks which waypoints of a path have been reached, in order.
+
+    The first waypoint (top center, where the lander starts) counts as reached from the start. A
+    waypoint is reached when the lander's position is inside its region while it is the target;
+    the target is then the next waypoint. After the last waypoint the target stays the last one.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.reached = 1
+
+    @property
+    def complete(self) -> bool:
+        """Every waypoint, the final one included, was reached in order."""
+        return self.reached == len(self.path)
+
+    @property
+    def ready_to_land(self) -> bool:
+        """Every waypoint before the final one was reached: the lander may now land."""
+        return self.reached >= len(self.path) - 1
+
+    @property
+    def target(self) -> Waypoint:
+        """The current target waypoint: the next unreached one, or the last one when complete."""
+        return self.path.waypoints[min(self.reached, len(self.path) - 1)]
+
+    @property
+    def last_reached(self) -> Waypoint:
+        return self.path.waypoints[self.reached - 1]
+
+    @property
+    def completion(self) -> float:
+        """Share of the path's waypoints reached in order (the start included)."""
+        return self.reached / len(self.path)
+
+    def target_point(self) -> tuple[float, float]:
+        """The target's reference point: its region's center, or the pad for the final waypoint."""
+        if self.reached >= len(self.path) - 1:
+            return (PAD_X, LANDED_Y)
+        return region_center(self.target.region)
+
+    def update(self, region: str) -> bool:
+        """Mark the target reached if ``region`` is its region; return whether it was."""
+        if not self.complete and region == self.target.region:
+            self.reached += 1
+            return True
+        return False
+
+
+@dataclass
+class RewardTerms:
+    """One step's reward, term by term (reported in ``info["reward_terms"]``)."""
+
+    progress: float = 0.0
+    tilt: float = 0.0
+    legs: float = 0.0
+    early_landing: float = 0.0
+    crash: float = 0.0
+
+    @property
+    def total(self) -> float:
+        return self.progress + self.tilt + self.legs + self.early_landing + self.crash
+
+
+@dataclass
+class StepOutcome:
+    terms: RewardTerms
+    terminated: bool
+    success: bool
+    reached_waypoint: bool
+
+
+@dataclass
+class PaperReward:
+    """The paper's per-step reward with this project's documented choices (SPEC section 5).
+
+    Call :meth:`reset` with the episode's path and first state, then :meth:`step` with each new
+    state. See :class:`pipeline.env.GuidedLunarLander` for the rules in words.
+    """
+
+    progress: PathProgress | None = None
+    previous: LanderState | None = None
+    early_landing_paid: bool = False
+    landed_steps: int = 0
+
+    def reset(self, path: Path, state: LanderState) -> None:
+        self.progress = PathProgress(path)
+        self.previous = state
+        self.early_landing_paid = False
+        self.landed_steps = 0
+
+    def step(self, state: LanderState) -> StepOutcome:
+        progress, previous = self.progress, self.previous
+        assert progress is not None and previous is not None, "call reset() first"
+        terms = RewardTerms()
+
+        # Closer to the target this step was flying to, and not deviating from the path.
+        tx, ty = progress.target_point()
+        closer = math.hypot(state.x - tx, state.y - ty) < math.hypot(previous.x - tx, previous.y - ty) - MIN_PROGRESS
+        reached = progress.update(state.region)
+        on_path = state.region in (progress.last_reached.region, progress.target.region)
+        if not (closer and on_path):
+            terms.progress = NO_PROGRESS_PENALTY
+
+        tilt = abs(math.remainder(state.angle, math.tau))
+        terms.tilt = -TILT_PENALTY_PER_RADIAN * max(0.0, tilt - TILT_FREE)
+
+        if any(state.legs_contact) and not progress.ready_to_land and not self.early_landing_paid:
+            terms.early_landing = EARLY_LANDING_PENALTY
+            self.early_landing_paid = True
+
+        self.landed_steps = self.landed_steps + 1 if all(state.legs_on_pad) else 0
+        terminated = success = False
+        if state.crashed or state.out_of_screen:
+            terms.crash = CRASH_PENALTY
+            terminated = True
+        elif progress.complete and (self.landed_steps >= SETTLE_STEPS or (state.asleep and all(state.legs_on_pad))):
+            terms.legs = LEG_ON_PAD_REWARD * sum(state.legs_on_pad)
+            terminated = success = True
+        elif state.asleep:
+            terminated = True
+
+        self.previous = state
+        return StepOutcome(terms, terminated, success, reached)

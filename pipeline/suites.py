@@ -1,0 +1,60 @@
+"""The paper's paths as data: the 9 training routes and the evaluation suites (SPEC sections 3-4).
+
+The paths live in ``data/suites.json``; this module turns them into :class:`~pipeline.lexicon.Path`
+objects written with the lexicon.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+from importlib import resources
+
+from pipeline.lexicon import InstructionError, Lexicon, Path, default_lexicon
+
+
+@dataclass(frozen=True)
+class SuitePath:
+    """One evaluation path and the average reward the paper reports for it, per algorithm."""
+
+    path: Path
+    paper_reward: dict[str, float]
+
+
+@cache
+def _document() -> dict:
+    source = resources.files("pipeline").joinpath("data/suites.json")
+    return json.loads(source.read_text(encoding="utf-8"))
+
+
+def training_routes() -> tuple[tuple[str, ...], ...]:
+    """The 9 training routes of paper Table 6, as region sequences."""
+    return tuple(tuple(route) for route in _document()["training_routes"])
+
+
+def training_paths(languages: Sequence[str], lexicon: Lexicon | None = None) -> list[Path]:
+    """The training routes written in each of ``languages`` (9 paths per language)."""
+    lexicon = lexicon or default_lexicon()
+    languages = lexicon.check_languages(languages)
+    return [lexicon.make_path(route, lang) for lang in languages for route in training_routes()]
+
+
+def suite_names() -> tuple[str, ...]:
+    return tuple(_document()["suites"])
+
+
+def suite(name: str, lexicon: Lexicon | None = None) -> list[SuitePath]:
+    """The paths of evaluation suite ``name`` (one of :func:`suite_names`)."""
+    suites = _document()["suites"]
+    if name not in suites:
+        raise InstructionError(f"unknown suite {name!r}; valid suites: {', '.join(suites)}")
+    lexicon = lexicon or default_lexicon()
+    return [
+        SuitePath(
+            path=lexicon.make_path([r for r, _ in entry["waypoints"]], [lang for _, lang in entry["waypoints"]]),
+            paper_reward=dict(entry["paper_reward"]),
+        )
+        for entry in suites[name]["paths"]
+    ]

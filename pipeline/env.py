@@ -108,7 +108,9 @@ class GuidedLunarLander(LunarLander):
         lexicon: Lexicon | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use one of {self.metadata['render_modes']}")
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported; use one of {self.metadata['render_modes']}"
+            )
         super().__init__(render_mode=render_mode, continuous=True)
         EzPickle.__init__(self, paths=paths, languages=languages, render_mode=render_mode, lexicon=lexicon)
         self.lexicon = lexicon or default_lexicon()
@@ -165,7 +167,7 @@ class GuidedLunarLander(LunarLander):
         position = self.lander.position
         contact = (self.legs[0].ground_contact, self.legs[1].ground_contact)
         x1, x2 = self.helipad_x1, self.helipad_x2
-        on_pad = tuple(c and x1 <= leg.position[0] <= x2 for c, leg in zip(contact, self.legs))
+        on_pad = tuple(c and x1 <= leg.position[0] <= x2 for c, leg in zip(contact, self.legs, strict=True))
         return LanderState(
             x=position[0],
             y=position[1],

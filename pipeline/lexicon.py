@@ -112,8 +112,7 @@ class Lexicon:
             unknown = set(phrases) - set(self.regions)
             if missing or unknown:
                 raise ValueError(
-                    f"lexicon language {code!r}: missing regions {sorted(missing)}, "
-                    f"unknown regions {sorted(unknown)}"
+                    f"lexicon language {code!r}: missing regions {sorted(missing)}, unknown regions {sorted(unknown)}"
                 )
             self.language_names[code] = entry["name"]
             self._phrases[code] = {r: normalize(p) for r, p in phrases.items()}
@@ -138,16 +137,13 @@ class Lexicon:
         unknown = [code for code in languages if code not in self._phrases]
         if unknown or not languages:
             raise InstructionError(
-                f"unknown language(s) {unknown or '(none given)'}; "
-                f"valid languages: {', '.join(self.languages)}"
+                f"unknown language(s) {unknown or '(none given)'}; valid languages: {', '.join(self.languages)}"
             )
         return languages
 
     def check_region(self, region: str) -> str:
         if region not in self.regions:
-            raise InstructionError(
-                f"unknown region {region!r}; valid regions: {', '.join(self.regions)}"
-            )
+            raise InstructionError(f"unknown region {region!r}; valid regions: {', '.join(self.regions)}")
         return region
 
     def phrase(self, region: str, language: str) -> str:
@@ -208,7 +204,7 @@ class Lexicon:
                 f"a path must end at {self.goal_region!r} (the landing pad), "
                 f"not {waypoints[-1].region!r} (written {waypoints[-1].text!r})"
             )
-        for position, (a, b) in enumerate(zip(waypoints, waypoints[1:]), start=2):
+        for position, (a, b) in enumerate(zip(waypoints, waypoints[1:], strict=False), start=2):
             if a.region == b.region:
                 raise InstructionError(
                     f"waypoints {position - 1} and {position} both name {a.region!r} "
@@ -221,12 +217,10 @@ class Lexicon:
         if isinstance(languages, str):
             languages = [languages] * len(regions)
         if len(languages) != len(regions):
-            raise InstructionError(
-                f"{len(regions)} regions but {len(languages)} languages: give one per waypoint"
-            )
+            raise InstructionError(f"{len(regions)} regions but {len(languages)} languages: give one per waypoint")
         return self.path(
             Waypoint(region=r, language=lang, text=self.phrase(r, lang))
-            for r, lang in zip(regions, languages)
+            for r, lang in zip(regions, languages, strict=True)
         )
 
 

@@ -28,20 +28,18 @@ FLAG = (204, 204, 0)
 GRID = (128, 128, 128)
 SUBPIXEL_BITS = 3  # OpenCV's fixed-point "shift": vertices to 1/8 pixel
 _SUBPIXEL = float(1 << SUBPIXEL_BITS)
+# Gymnasium draws particles with a 2 px radius at 600 x 400; after its 2x downsampling they look
+# like dots about a pixel wide, which a radius of half a pixel (in 1/8 px units) matches.
+PARTICLE_RADIUS = 4
 FLAG_POLE_PX = 50 / 2  # Gymnasium's flag geometry, in its 600 x 400 pixels, halved
 FLAG_W_PX, FLAG_H_PX = 25 / 2, 10 / 2
-
-
-# Sub-pixel shift that best aligns our frame with Gymnasium's 600 x 400 frame downsampled 2x with
-# INTER_AREA (pygame's polygon fill rule and the flip differ from OpenCV's): fitted on sample frames.
-X_OFFSET_PX, Y_OFFSET_PX = 0.0, 0.25
 
 
 def _to_pixels(points: np.ndarray) -> np.ndarray:
     """World (x, y) points -> OpenCV fixed-point pixel coordinates (y down)."""
     pixels = np.empty_like(points)
-    pixels[:, 0] = points[:, 0] * PIXELS_PER_UNIT + X_OFFSET_PX
-    pixels[:, 1] = (WORLD_H - points[:, 1]) * PIXELS_PER_UNIT + Y_OFFSET_PX
+    pixels[:, 0] = points[:, 0] * PIXELS_PER_UNIT
+    pixels[:, 1] = (WORLD_H - points[:, 1]) * PIXELS_PER_UNIT
     return np.rint(pixels * _SUBPIXEL).astype(np.int32)
 
 
@@ -59,39 +57,53 @@ class FrameRenderer:
     def __init__(self, grid: bool = True) -> None:
         self.grid = grid
         self._background: np.ndarray | None = None
-        self._terrain_key: int | None = None
+        self._terrain_key: tuple | None = None
 
     def background(self, env: LunarLander) -> np.ndarray:
-        """Sky, ground, flags and grid of the current episode (cached while the terrain stays)."""
-        if self._terrain_key != id(env.sky_polys) or self._background is None:
+        """Sky and ground of the current episode (cached while the terrain stays)."""
+        # Keyed by the terrain's heights: a new episode's list of polygons may reuse the old id().
+        key = tuple(poly[0][1] for poly in env.sky_polys)
+        if key != self._terrain_key:
             frame = np.empty(FRAME_SHAPE, dtype=np.uint8)
             frame[:] = SKY
             ground = [poly[0] for poly in env.sky_polys] + [env.sky_polys[-1][1]]
             ground += [(ground[-1][0], 0.0), (ground[0][0], 0.0)]
             cv2.fillPoly(frame, [_to_pixels(np.array(ground))], GROUND, cv2.LINE_AA, SUBPIXEL_BITS)
-            for x in (env.helipad_x1, env.helipad_x2):
-                fx = x * PIXELS_PER_UNIT + X_OFFSET_PX
-                fy = (WORLD_H - env.helipad_y) * PIXELS_PER_UNIT + Y_OFFSET_PX
-                top = fy - FLAG_POLE_PX
-                cv2.line(frame, (int(fx), int(fy)), (int(fx), int(top)), FLAG_POLE, 1)
-                flag = np.array([[fx, top], [fx, top + FLAG_H_PX], [fx + FLAG_W_PX, top + FLAG_H_PX / 2]])
-                cv2.fillPoly(frame, [np.rint(flag * _SUBPIXEL).astype(np.int32)], FLAG, cv2.LINE_AA, SUBPIXEL_BITS)
             self._background = frame
-            self._terrain_key = id(env.sky_polys)
+            self._terrain_key = key
         return self._background
+
+    @staticmethod
+    def _draw_flags(frame: np.ndarray, env: LunarLander) -> None:
+        for x in (env.helipad_x1, env.helipad_x2):
+            fx = x * PIXELS_PER_UNIT
+            fy = (WORLD_H - env.helipad_y) * PIXELS_PER_UNIT
+            top = fy - FLAG_POLE_PX
+            cv2.line(frame, (int(fx), int(fy)), (int(fx), int(top)), FLAG_POLE, 1)
+            flag = np.array([[fx, top], [fx, top + FLAG_H_PX], [fx + FLAG_W_PX, top + FLAG_H_PX / 2]])
+            cv2.fillPoly(frame, [np.rint(flag * _SUBPIXEL).astype(np.int32)], FLAG, cv2.LINE_AA, SUBPIXEL_BITS)
 
     def __call__(self, env: LunarLander) -> np.ndarray:
         """A new ``uint8`` array of shape :data:`FRAME_SHAPE` showing the env's current state."""
         frame = self.background(env).copy()
         for particle in env.particles:
             centre = _to_pixels(np.array([particle.position]))[0]
-            cv2.circle(frame, tuple(int(c) for c in centre), int(_SUBPIXEL), particle_color(particle.ttl), -1, cv2.LINE_AA, SUBPIXEL_BITS)
+            cv2.circle(
+                frame,
+                tuple(int(c) for c in centre),
+                PARTICLE_RADIUS,
+                particle_color(particle.ttl),
+                -1,
+                cv2.LINE_AA,
+                SUBPIXEL_BITS,
+            )
         for body in env.drawlist:
             transform = body.transform
             for fixture in body.fixtures:
                 polygon = _to_pixels(np.array([transform * v for v in fixture.shape.vertices]))
                 cv2.fillPoly(frame, [polygon], body.color1, cv2.LINE_AA, SUBPIXEL_BITS)
                 cv2.polylines(frame, [polygon], True, body.color2, 1, cv2.LINE_AA, SUBPIXEL_BITS)
+        self._draw_flags(frame, env)  # Gymnasium draws them over everything but the grid
         if self.grid:
             for column in range(1, len(COLUMNS)):
                 x = round(column * FRAME_W / len(COLUMNS))

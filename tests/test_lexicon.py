@@ -1,0 +1,101 @@
+import unicodedata
+
+import pytest
+
+from pipeline.lexicon import InstructionError, Lexicon, default_lexicon, normalize, parse_instruction
+from pipeline.regions import REGIONS
+
+LEXICON = default_lexicon()
+
+
+@pytest.mark.parametrize("language", ["en", "te", "ta", "ml"])
+def test_every_phrase_of_every_language_parses_to_its_region(language):
+    for region in REGIONS:
+        waypoint = LEXICON.waypoint(LEXICON.phrase(region, language))
+        assert (waypoint.region, waypoint.language) == (region, language)
+
+
+def test_mixed_language_instruction():
+    path = parse_instruction("top center, మధ్య కేంద్రం, கீழ் மையம்")
+    assert path.regions == ("top center", "middle center", "bottom center")
+    assert path.languages == ("en", "te", "ta")
+    assert path.instruction == "top center, మధ్య కేంద్రం, கீழ் மையம்"
+
+
+def test_case_and_whitespace_are_normalized():
+    path = parse_instruction("Top  Center ,middle center,bottom center")
+    assert path.regions == ("top center", "middle center", "bottom center")
+    assert path.waypoints[0].text == "top center"
+
+
+def test_decomposed_unicode_parses_like_composed():
+    # No phrase of Table 7 has a character with a canonical decomposition, so use one that does:
+    # Tamil "ோ" (U+0BCB) decomposes to U+0BC6 U+0BBE.
+    phrases = {r: f"கோ {r}" for r in REGIONS}
+    lexicon = Lexicon({"languages": {"ta": {"name": "Tamil", "script": "Tamil", "phrases": phrases}}})
+    composed = "கோ top center, கோ bottom center"
+    decomposed = unicodedata.normalize("NFD", composed)
+    assert decomposed != composed
+    assert lexicon.parse(decomposed) == lexicon.parse(composed)
+    assert lexicon.parse(decomposed).waypoints[0].text == "கோ top center"
+
+
+def test_old_style_malayalam_chillu_is_recognized():
+    atomic = "മുകളിൽ മധ്യം"  # U+0D7D, chillu l
+    old_style = atomic.replace("\u0d7d", "\u0d32\u0d4d\u200d")
+    assert normalize(old_style) == normalize(atomic)
+    assert LEXICON.waypoint(old_style).region == "top center"
+
+
+def test_unknown_phrase_names_the_closest_valid_phrases():
+    with pytest.raises(InstructionError, match="unknown waypoint 'midle centre'") as error:
+        parse_instruction("top center, midle centre, bottom center")
+    assert "'middle center'" in str(error.value)
+
+
+def test_unknown_phrase_in_another_script_suggests_that_script():
+    with pytest.raises(InstructionError) as error:
+        parse_instruction("top center, మధ్య కేంద్, bottom center")
+    assert "మధ్య కేంద్రం" in str(error.value)
+
+
+@pytest.mark.parametrize(
+    ("instruction", "message"),
+    [
+        ("", "empty instruction"),
+        ("   ", "empty instruction"),
+        ("top center,, bottom center", "empty waypoint at position 2"),
+        ("middle center, bottom center", "must start at 'top center'"),
+        ("top center, middle center", "must end at 'bottom center'"),
+        ("top center", "must end at 'bottom center'"),
+        ("top center, top right, ఎగువ కుడి, bottom center", "waypoints 2 and 3 both name 'top right'"),
+    ],
+)
+def test_each_bad_instruction_gets_its_own_message(instruction, message):
+    with pytest.raises(InstructionError, match=message):
+        parse_instruction(instruction)
+
+
+def test_unknown_language_names_the_valid_ones():
+    with pytest.raises(InstructionError, match="valid languages: en, te, ta, ml"):
+        LEXICON.make_path(["top center", "bottom center"], "kn")
+
+
+def test_make_path_writes_one_language_per_waypoint():
+    path = LEXICON.make_path(["top center", "top left", "bottom center"], ["ml", "en", "ta"])
+    assert path.languages == ("ml", "en", "ta")
+    assert parse_instruction(path.instruction) == path
+
+
+def test_a_new_language_is_a_data_change():
+    document = {"languages": {"en": {"name": "English", "script": "Latin", "phrases": {r: r for r in REGIONS}}}}
+    document["languages"]["xx"] = {"name": "Test", "script": "Latin", "phrases": {r: f"xx {r}" for r in REGIONS}}
+    lexicon = Lexicon(document)
+    path = lexicon.parse("xx top center, middle center, xx bottom center")
+    assert path.languages == ("xx", "en", "xx")
+
+
+def test_lexicon_with_a_missing_region_is_rejected():
+    phrases = {r: r for r in REGIONS if r != "top left"}
+    with pytest.raises(ValueError, match="missing regions \\['top left'\\]"):
+        Lexicon({"languages": {"en": {"name": "English", "script": "Latin", "phrases": phrases}}})

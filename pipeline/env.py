@@ -9,12 +9,11 @@ from gymnasium.envs.box2d.lunar_lander import FPS, LunarLander
 from gymnasium.utils import EzPickle
 
 from pipeline.lexicon import Lexicon, Path, default_lexicon
-from pipeline.regions import REGION_H, WORLD_H
+from pipeline.regions import LANDED_Y, REGION_H, WORLD_H, WORLD_W
 from pipeline.render import FrameRenderer
 from pipeline.reward import LanderState, PaperReward
-from pipeline.suites import training_paths
+from pipeline.suites import PAPER_LANGUAGES, training_paths
 
-DEFAULT_LANGUAGES = ("en", "te", "ta", "ml")  # the paper's four
 TOP_MARGIN = REGION_H / 2  # the lander may rise this far above the screen before it counts as out
 PARTICLE_AGEING = 0.15  # life an engine particle loses per step (Gymnasium ages them in render())
 
@@ -114,7 +113,7 @@ class GuidedLunarLander(LunarLander):
         super().__init__(render_mode=render_mode, continuous=True)
         EzPickle.__init__(self, paths=paths, languages=languages, render_mode=render_mode, lexicon=lexicon)
         self.lexicon = lexicon or default_lexicon()
-        self.languages = self.lexicon.check_languages(languages or DEFAULT_LANGUAGES)
+        self.languages = self.lexicon.check_languages(languages or PAPER_LANGUAGES)
         if paths is None:
             self.paths = training_paths(self.languages, self.lexicon)
         else:
@@ -159,23 +158,28 @@ class GuidedLunarLander(LunarLander):
             self._clean_particles(False)
         state = self.lander_state(observation)
         outcome = self.reward_fn.step(state)
-        info = self._info(state, vars(outcome.terms), success=outcome.success)
+        info = self._info(state, outcome.terms.as_dict(), success=outcome.success)
         return observation, outcome.terms.total, outcome.terminated, False, info
 
     def lander_state(self, observation: np.ndarray) -> LanderState:
         """The reward's view of the lander (``observation`` is LunarLander's sensor vector)."""
-        position = self.lander.position
-        contact = (self.legs[0].ground_contact, self.legs[1].ground_contact)
-        x1, x2 = self.helipad_x1, self.helipad_x2
-        on_pad = tuple(c and x1 <= leg.position[0] <= x2 for c, leg in zip(contact, self.legs, strict=True))
+        # Position from the sensors rather than Box2D: every SWIG attribute read costs a microsecond.
+        sx, sy, _, _, angle, _, left, right = observation.tolist()
+        x = sx * WORLD_W / 2 + WORLD_W / 2
+        y = sy * WORLD_H / 2 + LANDED_Y
+        contact = (left > 0.5, right > 0.5)
+        on_pad = (False, False)
+        if left or right:
+            x1, x2 = self.helipad_x1, self.helipad_x2
+            on_pad = tuple(c and x1 <= leg.position[0] <= x2 for c, leg in zip(contact, self.legs, strict=True))
         return LanderState(
-            x=position[0],
-            y=position[1],
-            angle=self.lander.angle,
+            x=x,
+            y=y,
+            angle=angle,
             legs_contact=contact,
             legs_on_pad=on_pad,
             crashed=self.game_over,
-            out_of_screen=abs(observation[0]) >= 1.0 or position[1] > WORLD_H + TOP_MARGIN,
+            out_of_screen=abs(sx) >= 1.0 or y > WORLD_H + TOP_MARGIN,
             asleep=not self.lander.awake,
         )
 

@@ -20,7 +20,7 @@ import json
 import unicodedata
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from importlib import resources
 from pathlib import Path as FilePath
 
@@ -81,7 +81,7 @@ class Path:
     def languages(self) -> tuple[str, ...]:
         return tuple(w.language for w in self.waypoints)
 
-    @property
+    @cached_property
     def instruction(self) -> str:
         """The path written back as an instruction (normalized text, ``", "`` between waypoints)."""
         return (WAYPOINT_SEPARATOR + " ").join(w.text for w in self.waypoints)

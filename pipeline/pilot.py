@@ -46,6 +46,11 @@ class ScriptedPilot:
         self.noise = noise
         self.rng = np.random.default_rng(seed)
 
+    def policy(self, env: GuidedLunarLander):
+        """The pilot as a ``policy(observation) -> action`` for ``env`` (it reads the env itself)."""
+        unwrapped = env.unwrapped
+        return lambda _observation: self.act(unwrapped)
+
     def aim_point(self, env: GuidedLunarLander) -> tuple[float, float, bool]:
         """Where to fly now, and whether this is the final descent onto the pad."""
         progress = env.progress
@@ -99,3 +104,44 @@ def terrain_height(env: GuidedLunarLander, x_from: float, x_to: float) -> float:
     heights = [p1[1] for p1, p2, *_ in env.sky_polys if p2[0] >= lo and p1[0] <= hi]
     heights += [p2[1] for p1, p2, *_ in env.sky_polys if p2[0] >= lo and p1[0] <= hi]
     return max(heights) if heights else 0.0
+
+
+def pilot_success_table(seeds: int = 10, noise: float = 0.0, first_seed: int = 0) -> str:
+    """Fly the pilot ``seeds`` times on every path of the paper; a Markdown table by group."""
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    from pipeline.episodes import run_episode
+    from pipeline.suites import all_paths
+
+    groups = all_paths()
+    env = gym.make("GuidedLunarLander-v0")
+    lines = [
+        f"Scripted pilot, noise {noise}, seeds {first_seed}..{first_seed + seeds - 1} per path.",
+        "",
+        "| paths | episodes | success | completion | mean reward | mean steps |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    everything = []
+    with tqdm(total=seeds * sum(map(len, groups.values())), desc="pilot episodes", unit="ep") as bar:
+        for name, paths in groups.items():
+            results = []
+            for index, path in enumerate(paths):
+                for seed in range(first_seed, first_seed + seeds):
+                    pilot = ScriptedPilot(noise=noise, seed=seed)
+                    # A distinct env seed per (path, seed), so paths do not share terrains.
+                    results.append(run_episode(env, pilot.policy(env), seed=seed * 1000 + index, instruction=path))
+                    bar.update()
+            everything += results
+            lines.append(_summary_row(f"{name} ({len(paths)})", results))
+    lines.append(_summary_row("**all**", everything))
+    return "\n".join(lines)
+
+
+def _summary_row(name: str, results: list) -> str:
+    n = len(results)
+    return (
+        f"| {name} | {n} | {sum(r.success for r in results) / n:.1%} | "
+        f"{sum(r.completion for r in results) / n:.1%} | {sum(r.reward for r in results) / n:.1f} | "
+        f"{sum(r.steps for r in results) / n:.0f} |"
+    )

@@ -40,9 +40,10 @@ def region_index(region: str) -> int:
 
 def region_of(x: float, y: float) -> str:
     """The region that contains the world point ``(x, y)``."""
-    column = min(max(int(x // REGION_W), 0), len(COLUMNS) - 1)
-    row = min(max(int((WORLD_H - y) // REGION_H), 0), len(ROWS) - 1)
-    return REGIONS[row * len(COLUMNS) + column]
+    # Written out rather than with min/max: this runs on every env step.
+    column = 0 if x < REGION_W else (1 if x < 2 * REGION_W else 2)
+    row = 0 if y > 2 * REGION_H else (1 if y > REGION_H else 2)
+    return REGIONS[row * 3 + column]
 
 
 def region_center(region: str) -> tuple[float, float]:

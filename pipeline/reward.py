@@ -8,7 +8,7 @@ can be tested on constructed situations without running Box2D. :class:`GuidedLun
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pipeline.lexicon import Path, Waypoint
 from pipeline.regions import LANDED_Y, PAD_X, region_center, region_of
@@ -23,7 +23,7 @@ CRASH_PENALTY = -100.0  # body contact or leaving the screen (LunarLander's own 
 SETTLE_STEPS = 25  # 0.5 s at 50 FPS with both legs on the pad makes a landing that holds
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class LanderState:
     """What the reward needs to know of the lander after one physics step."""
 
@@ -39,10 +39,11 @@ class LanderState:
     out_of_screen: bool = False
     asleep: bool = False
     """Box2D put the lander to sleep: it rests and no longer moves."""
+    region: str = field(init=False)
+    """The region the lander's position is in."""
 
-    @property
-    def region(self) -> str:
-        return region_of(self.x, self.y)
+    def __post_init__(self) -> None:
+        self.region = region_of(self.x, self.y)
 
 
 class PathProgress:
@@ -56,46 +57,48 @@ class PathProgress:
     def __init__(self, path: Path) -> None:
         self.path = path
         self.reached = 1
+        self._waypoints = path.waypoints
+        self._final = len(path) - 1
+        # Reference points: each region's center, but the pad for the final waypoint.
+        self._points = [region_center(w.region) for w in self._waypoints[:-1]] + [(PAD_X, LANDED_Y)]
 
     @property
     def complete(self) -> bool:
         """Every waypoint, the final one included, was reached in order."""
-        return self.reached == len(self.path)
+        return self.reached > self._final
 
     @property
     def ready_to_land(self) -> bool:
         """Every waypoint before the final one was reached: the lander may now land."""
-        return self.reached >= len(self.path) - 1
+        return self.reached >= self._final
 
     @property
     def target(self) -> Waypoint:
         """The current target waypoint: the next unreached one, or the last one when complete."""
-        return self.path.waypoints[min(self.reached, len(self.path) - 1)]
+        return self._waypoints[min(self.reached, self._final)]
 
     @property
     def last_reached(self) -> Waypoint:
-        return self.path.waypoints[self.reached - 1]
+        return self._waypoints[self.reached - 1]
 
     @property
     def completion(self) -> float:
         """Share of the path's waypoints reached in order (the start included)."""
-        return self.reached / len(self.path)
+        return self.reached / (self._final + 1)
 
     def target_point(self) -> tuple[float, float]:
         """The target's reference point: its region's center, or the pad for the final waypoint."""
-        if self.reached >= len(self.path) - 1:
-            return (PAD_X, LANDED_Y)
-        return region_center(self.target.region)
+        return self._points[min(self.reached, self._final)]
 
     def update(self, region: str) -> bool:
         """Mark the target reached if ``region`` is its region; return whether it was."""
-        if not self.complete and region == self.target.region:
+        if self.reached <= self._final and region == self._waypoints[self.reached].region:
             self.reached += 1
             return True
         return False
 
 
-@dataclass
+@dataclass(slots=True)
 class RewardTerms:
     """One step's reward, term by term (reported in ``info["reward_terms"]``)."""
 
@@ -109,8 +112,17 @@ class RewardTerms:
     def total(self) -> float:
         return self.progress + self.tilt + self.legs + self.early_landing + self.crash
 
+    def as_dict(self) -> dict[str, float]:
+        return {
+            "progress": self.progress,
+            "tilt": self.tilt,
+            "legs": self.legs,
+            "early_landing": self.early_landing,
+            "crash": self.crash,
+        }
 
-@dataclass
+
+@dataclass(slots=True)
 class StepOutcome:
     terms: RewardTerms
     terminated: bool
@@ -145,24 +157,26 @@ class PaperReward:
         # Closer to the target this step was flying to, and not deviating from the path.
         tx, ty = progress.target_point()
         closer = math.hypot(state.x - tx, state.y - ty) < math.hypot(previous.x - tx, previous.y - ty) - MIN_PROGRESS
-        reached = progress.update(state.region)
-        on_path = state.region in (progress.last_reached.region, progress.target.region)
-        if not (closer and on_path):
+        region = state.region
+        reached = progress.update(region)
+        if not (closer and (region == progress.last_reached.region or region == progress.target.region)):
             terms.progress = NO_PROGRESS_PENALTY
 
         tilt = abs(math.remainder(state.angle, math.tau))
         terms.tilt = -TILT_PENALTY_PER_RADIAN * max(0.0, tilt - TILT_FREE)
 
-        if any(state.legs_contact) and not progress.ready_to_land and not self.early_landing_paid:
+        left, right = state.legs_contact
+        if (left or right) and not self.early_landing_paid and not progress.ready_to_land:
             terms.early_landing = EARLY_LANDING_PENALTY
             self.early_landing_paid = True
 
-        self.landed_steps = self.landed_steps + 1 if all(state.legs_on_pad) else 0
+        both_on_pad = state.legs_on_pad[0] and state.legs_on_pad[1]
+        self.landed_steps = self.landed_steps + 1 if both_on_pad else 0
         terminated = success = False
         if state.crashed or state.out_of_screen:
             terms.crash = CRASH_PENALTY
             terminated = True
-        elif progress.complete and (self.landed_steps >= SETTLE_STEPS or (state.asleep and all(state.legs_on_pad))):
+        elif progress.complete and (self.landed_steps >= SETTLE_STEPS or (state.asleep and both_on_pad)):
             terms.legs = LEG_ON_PAD_REWARD * sum(state.legs_on_pad)
             terminated = success = True
         elif state.asleep:

@@ -14,6 +14,8 @@ from importlib import resources
 
 from pipeline.lexicon import InstructionError, Lexicon, Path, default_lexicon
 
+PAPER_LANGUAGES = ("en", "te", "ta", "ml")
+
 
 @dataclass(frozen=True)
 class SuitePath:
@@ -58,3 +60,10 @@ def suite(name: str, lexicon: Lexicon | None = None) -> list[SuitePath]:
         )
         for entry in suites[name]["paths"]
     ]
+
+
+def all_paths(lexicon: Lexicon | None = None) -> dict[str, list[Path]]:
+    """Every path of the paper by group: the 36 training paths, then each evaluation suite."""
+    groups = {"training": training_paths(PAPER_LANGUAGES, lexicon)}
+    groups.update({name: [entry.path for entry in suite(name, lexicon)] for name in suite_names()})
+    return groups

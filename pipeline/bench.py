@@ -1,0 +1,116 @@
+"""Benchmarks, measured side by side in one run: ``python -m pipeline bench env``.
+
+The machine is shared and noisy, so each variant runs in several interleaved rounds and the
+report gives medians and ratios to the plain LunarLander measured in the same rounds.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from collections.abc import Callable
+from statistics import median
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.box2d.lunar_lander import LunarLander
+
+import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
+from pipeline.render import FRAME_H, FRAME_W
+
+
+def _stepper(env_id: str, frames: Callable[[gym.Env], object] | None, seed: int, **kwargs) -> Callable[[int], float]:
+    """A function that runs ``n`` random-action steps and returns steps/s.
+
+    Every variant sees the same actions and the same episode seeds, so that the episodes (their
+    lengths, contacts and resets, which dominate the cost) match as closely as the rules allow.
+    """
+    env = gym.make(env_id, **kwargs)
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(100_000, 2)).astype(np.float32)
+
+    def run(n: int) -> float:
+        episode = seed
+        env.reset(seed=episode)
+        start = time.perf_counter()
+        for action in actions[:n]:
+            _, _, terminated, truncated, _ = env.step(action)
+            if frames is not None:
+                frames(env)
+            if terminated or truncated:
+                episode += 1
+                env.reset(seed=episode)
+        return n / (time.perf_counter() - start)
+
+    return run
+
+
+def _gymnasium_frame(env: gym.Env) -> np.ndarray:
+    return cv2.resize(LunarLander.render(env.unwrapped), (FRAME_W, FRAME_H), interpolation=cv2.INTER_AREA)
+
+
+def env_variants(seed: int = 0) -> dict[str, Callable[[int], float]]:
+    return {
+        "LunarLanderContinuous-v3 (plain)": _stepper("LunarLanderContinuous-v3", None, seed),
+        "GuidedLunarLander-v0, no frames": _stepper("GuidedLunarLander-v0", None, seed),
+        "GuidedLunarLander-v0 + 200x300 frame (OpenCV)": _stepper(
+            "GuidedLunarLander-v0", lambda e: e.render(), seed, render_mode="rgb_array"
+        ),
+        "GuidedLunarLander-v0 + Gymnasium render + resize": _stepper(
+            "GuidedLunarLander-v0", _gymnasium_frame, seed, render_mode="rgb_array"
+        ),
+    }
+
+
+def measure(variants: dict[str, Callable[[int], float]], steps: int, rounds: int) -> dict[str, float]:
+    """Median steps/s of each variant over ``rounds`` interleaved rounds of ``steps`` steps."""
+    for run in variants.values():  # warm-up
+        run(min(200, steps))
+    samples: dict[str, list[float]] = {name: [] for name in variants}
+    for _ in range(rounds):
+        for name, run in variants.items():
+            samples[name].append(run(steps))
+    return {name: median(values) for name, values in samples.items()}
+
+
+def frame_rates(steps: int, seed: int = 0) -> dict[str, float]:
+    """Frames/s of our renderer and of Gymnasium's render + resize, on the same states."""
+    env = gym.make("GuidedLunarLander-v0", render_mode="rgb_array")
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    ours = theirs = 0.0
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, size=2).astype(np.float32))
+        start = time.perf_counter()
+        env.render()
+        middle = time.perf_counter()
+        _gymnasium_frame(env)
+        ours += middle - start
+        theirs += time.perf_counter() - middle
+        if terminated or truncated:
+            env.reset()
+    return {"ours": steps / ours, "gymnasium": steps / theirs}
+
+
+def bench_env(steps: int = 3000, rounds: int = 5, seed: int = 0) -> str:
+    """Run the environment benchmark and return it as a Markdown table."""
+    rates = measure(env_variants(seed), steps, rounds)
+    plain = next(iter(rates.values()))
+    lines = [
+        f"Machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
+        f"{platform.python_version()}; {rounds} interleaved rounds of {steps} random-action steps, median.",
+        "",
+        "| variant | steps/s | ratio to plain |",
+        "|---|---:|---:|",
+    ]
+    lines += [f"| {name} | {rate:,.0f} | {rate / plain:.2f} |" for name, rate in rates.items()]
+    frames = frame_rates(steps, seed)
+    lines += [
+        "",
+        "| frame only (same states) | frames/s |",
+        "|---|---:|",
+        f"| 200x300 frame, OpenCV (ours) | {frames['ours']:,.0f} |",
+        f"| Gymnasium 600x400 render + resize | {frames['gymnasium']:,.0f} |",
+        f"| speed-up | {frames['ours'] / frames['gymnasium']:.1f}x |",
+    ]
+    return "\n".join(lines)

@@ -104,6 +104,7 @@ class Lexicon:
         self.start_region: str = START_REGION
         self.goal_region: str = GOAL_REGION
         self.language_names: dict[str, str] = {}
+        self.scripts: dict[str, str] = {}
         self._phrases: dict[str, dict[str, str]] = {}  # language -> region -> normalized phrase
         self._lookup: dict[str, tuple[str, str]] = {}  # normalized phrase -> (region, language)
         for code, entry in data["languages"].items():
@@ -115,6 +116,7 @@ class Lexicon:
                     f"lexicon language {code!r}: missing regions {sorted(missing)}, unknown regions {sorted(unknown)}"
                 )
             self.language_names[code] = entry["name"]
+            self.scripts[code] = entry["script"]
             self._phrases[code] = {r: normalize(p) for r, p in phrases.items()}
             for region, phrase in self._phrases[code].items():
                 if phrase in self._lookup and self._lookup[phrase][0] != region:
@@ -140,6 +142,10 @@ class Lexicon:
                 f"unknown language(s) {unknown or '(none given)'}; valid languages: {', '.join(self.languages)}"
             )
         return languages
+
+    def script(self, language: str) -> str:
+        """The writing system of ``language`` (Latin, Telugu, Tamil, Malayalam, ...)."""
+        return self.scripts[self.check_languages([language])[0]]
 
     def check_region(self, region: str) -> str:
         if region not in self.regions:

@@ -47,7 +47,7 @@ def test_registered_with_the_landers_spaces_and_time_limit():
 
 
 def test_gymnasium_check_env():
-    gym_check_env(GuidedLunarLander(render_mode="rgb_array"), skip_render_check=False)
+    gym_check_env(gym.make("GuidedLunarLander-v0", render_mode="rgb_array").unwrapped, skip_render_check=False)
 
 
 def test_sb3_check_env():

@@ -1,0 +1,158 @@
+"""A typed, validated view of ``params.yaml``.
+
+Every stage calls :func:`load_params` first, so that a wrong value stops the pipeline before any
+work with a message that names the key and the values it allows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Any
+
+import yaml
+
+from pipeline.lexicon import InstructionError, default_lexicon
+
+PARAMS_FILE = "params.yaml"
+SPLITS = ("train", "validation", "test")
+
+
+class ParamsError(ValueError):
+    """``params.yaml`` has a missing, unknown or invalid value; the message names the key."""
+
+
+@dataclass(frozen=True)
+class CollectParams:
+    episodes: int
+    """Episodes the scripted pilot flies, cycling through ``routes``."""
+    frames_per_region: int
+    """Frames kept per region (balanced sampling)."""
+    frame_every: int
+    """Only every n-th step of an episode is a candidate frame (neighbouring frames look alike)."""
+    noise: float
+    """Standard deviation of the pilot's action noise (diverse positions, tilts, flames)."""
+    routes: tuple[str, ...]
+    """Instructions the pilot flies; together they must visit all 9 regions."""
+
+
+@dataclass(frozen=True)
+class PairsParams:
+    languages: tuple[str, ...]
+    per_language: int
+    """Image-text pairs per language, half true and half false (the paper: 876)."""
+    split: dict[str, float]
+    """Share of frames in each of train, validation, test."""
+
+
+@dataclass(frozen=True)
+class DataReportParams:
+    samples: int
+    """Sample pairs shown in the picture, half true and half false."""
+
+
+@dataclass(frozen=True)
+class Params:
+    seed: int
+    collect: CollectParams
+    pairs: PairsParams
+    data_report: DataReportParams
+
+
+class _Section:
+    """Reads one section of the params document, naming ``section.key`` in every error."""
+
+    def __init__(self, document: Mapping[str, Any], name: str, keys: tuple[str, ...]) -> None:
+        self.name = name
+        value = document.get(name)
+        if not isinstance(value, Mapping):
+            raise ParamsError(f"{PARAMS_FILE}: section '{name}' is missing or not a mapping (keys: {', '.join(keys)})")
+        unknown = sorted(set(value) - set(keys))
+        if unknown:
+            raise ParamsError(f"{PARAMS_FILE}: unknown key(s) {unknown} in '{name}'; allowed: {', '.join(keys)}")
+        self.values = value
+
+    def get(self, key: str) -> Any:
+        if key not in self.values:
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' is missing")
+        return self.values[key]
+
+    def integer(self, key: str, minimum: int = 0) -> int:
+        value = self.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be an integer >= {minimum}, not {value!r}")
+        return value
+
+    def number(self, key: str, minimum: float = 0.0) -> float:
+        value = self.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < minimum:
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be a number >= {minimum}, not {value!r}")
+        return float(value)
+
+    def strings(self, key: str) -> tuple[str, ...]:
+        value = self.get(key)
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be a non-empty list of strings, not {value!r}")
+        return tuple(value)
+
+
+def parse_params(document: Mapping[str, Any]) -> Params:
+    """Validate a params document (the content of ``params.yaml``)."""
+    if not isinstance(document, Mapping):
+        raise ParamsError(f"{PARAMS_FILE} must be a mapping of sections")
+    seed = document.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParamsError(f"{PARAMS_FILE}: 'seed' must be an integer >= 0, not {seed!r}")
+    lexicon = default_lexicon()
+
+    collect = _Section(document, "collect", ("episodes", "frames_per_region", "frame_every", "noise", "routes"))
+    routes = collect.strings("routes")
+    for route in routes:
+        try:
+            lexicon.parse(route)
+        except InstructionError as error:
+            raise ParamsError(f"{PARAMS_FILE}: 'collect.routes' has an invalid path: {error}") from None
+
+    pairs = _Section(document, "pairs", ("languages", "per_language", "split"))
+    languages = pairs.strings("languages")
+    unknown = [code for code in languages if code not in lexicon.languages]
+    if unknown or len(set(languages)) != len(languages):
+        raise ParamsError(
+            f"{PARAMS_FILE}: 'pairs.languages' must list distinct languages of {', '.join(lexicon.languages)}; "
+            f"got {list(languages)}"
+        )
+    split = pairs.get("split")
+    if not isinstance(split, Mapping) or set(split) != set(SPLITS):
+        raise ParamsError(f"{PARAMS_FILE}: 'pairs.split' must give a share for each of {', '.join(SPLITS)}")
+    split_section = _Section({"pairs.split": split}, "pairs.split", SPLITS)
+    shares = {name: split_section.number(name) for name in SPLITS}
+    if not math.isclose(sum(shares.values()), 1.0, abs_tol=1e-9) or min(shares.values()) <= 0:
+        raise ParamsError(f"{PARAMS_FILE}: 'pairs.split' shares must be positive and sum to 1, not {shares}")
+
+    report = _Section(document, "data_report", ("samples",))
+    return Params(
+        seed=seed,
+        collect=CollectParams(
+            episodes=collect.integer("episodes", 1),
+            frames_per_region=collect.integer("frames_per_region", 1),
+            frame_every=collect.integer("frame_every", 1),
+            noise=collect.number("noise"),
+            routes=routes,
+        ),
+        pairs=PairsParams(languages=languages, per_language=pairs.integer("per_language", 2), split=shares),
+        data_report=DataReportParams(samples=report.integer("samples", 2)),
+    )
+
+
+def load_params(path: str | FilePath = PARAMS_FILE) -> Params:
+    """Read and validate ``params.yaml``."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            document = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ParamsError(f"{path} not found: run the pipeline from the project's top folder") from None
+    except yaml.YAMLError as error:
+        raise ParamsError(f"{path} is not valid YAML: {error}") from None
+    return parse_params(document)

@@ -62,10 +62,9 @@ def pairs_picture(samples: pd.DataFrame, frames: pd.DataFrame, frames_dir: FileP
 
 def count_tables(pair_table: pd.DataFrame, frames: pd.DataFrame) -> tuple[str, pd.DataFrame]:
     """Counts as Markdown (a few cross-tables) and in long form."""
-    labels = pair_table.label.map({1: "true", -1: "false"})
+    labelled = pair_table.assign(label=pair_table.label.map({1: "true", -1: "false"}))
     long = (
-        pair_table.assign(label=labels)
-        .groupby(["frame_region", "language", "label", "split"], observed=True)
+        labelled.groupby(["frame_region", "language", "label", "split"], observed=True)
         .size()
         .rename("pairs")
         .reset_index()
@@ -81,7 +80,7 @@ def count_tables(pair_table: pd.DataFrame, frames: pd.DataFrame) -> tuple[str, p
     frame_splits = pair_table.drop_duplicates("frame_id").set_index("frame_id").split
     frames = frames.assign(split=frames.frame_id.map(frame_splits).fillna("unused"))
 
-    def table(index, columns, data=pair_table.assign(label=labels)) -> str:
+    def table(index: str, columns: str, data: pd.DataFrame = labelled) -> str:
         data = data.assign(**{c: pd.Categorical(data[c], orders[c]) for c in (index, columns) if c in orders})
         return pd.crosstab(data[index], data[columns], margins=True, margins_name="all").to_markdown()
 
@@ -93,7 +92,7 @@ def count_tables(pair_table: pd.DataFrame, frames: pd.DataFrame) -> tuple[str, p
             "## Pairs by frame region and label\n\n" + table("frame_region", "label"),
             "## Pairs by split and label\n\n" + table("split", "label"),
             "## False pairs by frame region and text region\n\n"
-            + table("frame_region", "text_region", pair_table[pair_table.label == -1]),
+            + table("frame_region", "text_region", labelled[labelled.label == "false"]),
             "## Collected frames by region and split\n\n" + table("region", "split", frames),
         ]
     )

@@ -6,6 +6,7 @@ report gives medians and ratios to the plain LunarLander measured in the same ro
 
 from __future__ import annotations
 
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -92,13 +93,23 @@ def frame_rates(steps: int, seed: int = 0) -> dict[str, float]:
     return {"ours": steps / ours, "gymnasium": steps / theirs}
 
 
+def machine_description() -> str:
+    """CPU model and core count, for the header of every measured table."""
+    model = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return f"{model}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}"
+
+
 def bench_env(steps: int = 3000, rounds: int = 5, seed: int = 0) -> str:
     """Run the environment benchmark and return it as a Markdown table."""
     rates = measure(env_variants(seed), steps, rounds)
     plain = next(iter(rates.values()))
     lines = [
-        f"Machine: {platform.processor() or platform.machine()}, {platform.python_implementation()} "
-        f"{platform.python_version()}; {rounds} interleaved rounds of {steps} random-action steps, median.",
+        f"Machine: {machine_description()}; {rounds} interleaved rounds of {steps} random-action steps, median.",
         "",
         "| variant | steps/s | ratio to plain |",
         "|---|---:|---:|",

@@ -1,0 +1,123 @@
+"""The collect and pairs stages on tiny params, called as library functions."""
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_table, write_table
+from pipeline.params import parse_params
+from pipeline.regions import REGIONS, region_of
+from pipeline.stages.collect import INDEX, collect
+from pipeline.stages.pairs import build_pairs
+
+
+@pytest.fixture(scope="module")
+def tiny(tiny_params_document):
+    return parse_params(tiny_params_document)
+
+
+@pytest.fixture(scope="module")
+def collected(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("raw")
+    return out, collect(tiny.collect, tiny.seed, out)
+
+
+@pytest.fixture(scope="module")
+def pair_table(tiny, collected):
+    return build_pairs(collected[1], tiny.pairs, tiny.seed).to_pandas()
+
+
+def test_frames_are_balanced_over_the_nine_regions(tiny, collected):
+    _, frames = collected
+    counts = frames.to_pandas().region.value_counts()
+    assert set(counts.index) == set(REGIONS)
+    assert (counts == tiny.collect.frames_per_region).all()
+
+
+def test_frames_decode_to_200x300_rgb_and_match_their_label(collected):
+    out, frames = collected
+    table = frames.to_pandas()
+    for row in table.itertuples():
+        image = cv2.imread(str(out / row.file), cv2.IMREAD_UNCHANGED)
+        assert image.shape == (200, 300, 3) and image.dtype == np.uint8
+    assert all(region_of(r.x, r.y) == r.region for r in table.itertuples())
+
+
+def test_the_same_seed_gives_byte_identical_files(tiny, collected, tmp_path):
+    out, frames = collected
+    again = tmp_path / "raw"
+    collect(tiny.collect, tiny.seed, again)
+    assert (again / INDEX).read_bytes() == (out / INDEX).read_bytes()
+    for file in frames.column("file").to_pylist():
+        assert (again / file).read_bytes() == (out / file).read_bytes()
+    write_table(build_pairs(frames, tiny.pairs, tiny.seed), tmp_path / "a.parquet", PAIRS_SCHEMA)
+    write_table(build_pairs(frames, tiny.pairs, tiny.seed), tmp_path / "b.parquet", PAIRS_SCHEMA)
+    assert (tmp_path / "a.parquet").read_bytes() == (tmp_path / "b.parquet").read_bytes()
+
+
+def test_another_seed_gives_other_frames(tiny, collected, tmp_path):
+    _, frames = collected
+    other = collect(tiny.collect, tiny.seed + 1, tmp_path / "raw")
+    assert other.column("env_seed").to_pylist() != frames.column("env_seed").to_pylist()
+
+
+def test_pair_counts_per_language_label_and_region(tiny, pair_table):
+    per_language = tiny.pairs.per_language
+    assert len(pair_table) == per_language * len(tiny.pairs.languages)
+    for language, group in pair_table.groupby("language"):
+        assert len(group) == per_language
+        assert (group.label == 1).sum() == per_language // 2
+        assert (group.label == -1).sum() == per_language - per_language // 2
+        region_counts = group.frame_region.value_counts()
+        assert set(region_counts.index) == set(REGIONS)
+        assert region_counts.max() - region_counts.min() <= 1
+        assert group.frame_id.is_unique  # a frame at most once per language
+    assert pair_table.pair_id.tolist() == list(range(len(pair_table)))
+
+
+def test_true_pairs_name_the_frame_region_and_false_ones_spread_over_the_others(pair_table):
+    true, false = pair_table[pair_table.label == 1], pair_table[pair_table.label == -1]
+    assert (true.text_region == true.frame_region).all()
+    assert (false.text_region != false.frame_region).all()
+    for _, group in false.groupby(["language", "frame_region"]):
+        counts = group.text_region.value_counts()
+        assert counts.max() <= 1 or counts.max() - counts.min() <= 1
+
+
+def test_texts_are_the_lexicon_phrases(pair_table):
+    from pipeline.lexicon import default_lexicon
+
+    lexicon = default_lexicon()
+    assert all(lexicon.phrase(r.text_region, r.language) == r.text for r in pair_table.itertuples())
+
+
+def test_no_frame_is_in_two_splits_and_every_split_has_every_region(pair_table):
+    assert (pair_table.groupby("frame_id").split.nunique() == 1).all()
+    for split, group in pair_table.groupby("split"):
+        assert set(group.frame_region) == set(REGIONS), split
+        assert set(group.label) == {1, -1}
+
+
+def test_too_few_frames_for_the_pairs_is_a_clear_error(tiny, collected):
+    from dataclasses import replace
+
+    with pytest.raises(DatasetError, match="raise collect.frames_per_region"):
+        build_pairs(collected[1], replace(tiny.pairs, per_language=876), tiny.seed)
+
+
+def test_missing_or_corrupt_or_wrong_table_names_the_stage_that_makes_it(tmp_path, collected):
+    with pytest.raises(DatasetError, match="does not exist; it is made by the 'collect' stage"):
+        read_table(tmp_path / "frames.parquet", FRAMES_SCHEMA, made_by="collect")
+    corrupt = tmp_path / "pairs.parquet"
+    corrupt.write_bytes(b"PAR1 this is not parquet")
+    with pytest.raises(DatasetError, match="not a readable Parquet file.*run `dvc repro pairs`"):
+        read_table(corrupt, PAIRS_SCHEMA, made_by="pairs")
+    pq.write_table(collected[1], corrupt)  # a frames table where pairs are expected
+    with pytest.raises(DatasetError, match="expected \\[pair_id: int32"):
+        read_table(corrupt, PAIRS_SCHEMA, made_by="pairs")
+
+
+def test_tables_round_trip_with_their_schema(tmp_path, collected):
+    write_table(collected[1], tmp_path / "frames.parquet", FRAMES_SCHEMA)
+    assert read_table(tmp_path / "frames.parquet", FRAMES_SCHEMA, made_by="collect").equals(collected[1])

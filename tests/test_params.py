@@ -1,0 +1,36 @@
+import pytest
+
+from conftest import with_overrides
+from pipeline.params import ParamsError, load_params, parse_params
+
+
+def test_the_default_params_are_valid():
+    params = load_params("params.yaml")
+    assert params.pairs.per_language == 876
+    assert params.pairs.languages == ("en", "te", "ta", "ml")
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"seed": -1}, "'seed' must be an integer >= 0"),
+        ({"seed": "zero"}, "'seed' must be an integer"),
+        ({"collect": {"episodes": 0}}, "'collect.episodes' must be an integer >= 1"),
+        ({"collect": {"noise": "high"}}, "'collect.noise' must be a number"),
+        ({"collect": {"frame_evry": 5}}, r"unknown key\(s\) \['frame_evry'\] in 'collect'; allowed: episodes"),
+        ({"collect": {"routes": ["top center, middle centre, bottom center"]}}, "closest valid phrases"),
+        ({"collect": {"routes": ["middle center, bottom center"]}}, "must start at 'top center'"),
+        ({"pairs": {"languages": ["te", "kn"]}}, "'pairs.languages' must list distinct languages of en, te, ta, ml"),
+        ({"pairs": {"split": {"train": 0.8, "validation": 0.1}}}, "'pairs.split' must give a share for each of"),
+        ({"pairs": {"split": {"train": 0.8, "validation": 0.3, "test": 0.1}}}, "sum to 1"),
+        ({"data_report": "none"}, "section 'data_report' is missing or not a mapping"),
+    ],
+)
+def test_invalid_params_name_the_key_and_the_allowed_values(default_params_document, overrides, message):
+    with pytest.raises(ParamsError, match=message):
+        parse_params(with_overrides(default_params_document, overrides))
+
+
+def test_missing_params_file(tmp_path):
+    with pytest.raises(ParamsError, match="not found"):
+        load_params(tmp_path / "params.yaml")

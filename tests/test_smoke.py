@@ -1,0 +1,95 @@
+"""End to end: the real ``dvc repro`` on tiny params, in a temporary git copy of the project.
+
+This is the guard that ``dvc.yaml`` is wired right: every stage runs, writes what it declares,
+a second run does nothing, and a param change reruns only the stages that read it.
+"""
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from conftest import ROOT, with_overrides
+
+STAGES = ("collect", "pairs", "data_report")
+
+
+def run(args: list[str], cwd: Path) -> str:
+    env = {
+        **os.environ,
+        # Stage commands call `python`: make it this interpreter, whether or not a venv is active.
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+        "DVC_NO_ANALYTICS": "1",
+        "GIT_AUTHOR_NAME": "smoke",
+        "GIT_AUTHOR_EMAIL": "smoke@example.invalid",
+        "GIT_COMMITTER_NAME": "smoke",
+        "GIT_COMMITTER_EMAIL": "smoke@example.invalid",
+    }
+    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True)
+    assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
+    return result.stdout + result.stderr
+
+
+def dvc(*args: str, cwd: Path) -> str:
+    return run([sys.executable, "-m", "dvc", *args], cwd)
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory, tiny_params_document) -> Path:
+    """A git copy of the working tree (tracked and new files) with tiny params, after `dvc repro`."""
+    dest = tmp_path_factory.mktemp("project")
+    listed = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split("\0")
+    for name in filter(None, listed):
+        source = ROOT / name
+        if source.is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, dest / name)
+    (dest / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
+    run(["git", "init", "-q"], dest)
+    run(["git", "add", "-A"], dest)
+    run(["git", "commit", "-q", "-m", "smoke"], dest)
+    dvc("repro", cwd=dest)
+    return dest
+
+
+def test_dvc_repro_runs_every_stage_and_writes_its_outputs(project, tiny_params_document):
+    frames = pd.read_parquet(project / "data/raw/frames.parquet")
+    assert len(frames) == 9 * tiny_params_document["collect"]["frames_per_region"]
+    assert all((project / "data/raw" / f).is_file() for f in frames.file)
+    pairs = pd.read_parquet(project / "data/pairs/pairs.parquet")
+    assert len(pairs) == 4 * tiny_params_document["pairs"]["per_language"]
+    for name in ("pairs.png", "counts.md", "counts.csv"):
+        assert (project / "reports/data" / name).stat().st_size > 0
+
+
+def test_second_repro_does_nothing(project):
+    output = dvc("repro", cwd=project)
+    assert "Running stage" not in output
+    assert "up to date" in dvc("status", cwd=project)
+
+
+def test_dag_shows_the_stages(project):
+    output = dvc("dag", cwd=project)
+    assert all(stage in output for stage in STAGES)
+
+
+def test_a_param_change_reruns_only_the_stages_that_read_it(project, tiny_params_document):
+    changed = with_overrides(tiny_params_document, {"data_report": {"samples": 4}})
+    (project / "params.yaml").write_text(yaml.safe_dump(changed, allow_unicode=True), encoding="utf-8")
+    try:
+        dry = dvc("repro", "--dry", cwd=project)
+        assert "Running stage 'data_report'" in dry
+        assert "Running stage 'collect'" not in dry and "Running stage 'pairs'" not in dry
+    finally:
+        (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")

@@ -65,7 +65,7 @@ def test_another_seed_gives_other_frames(tiny, collected, tmp_path):
 def test_pair_counts_per_language_label_and_region(tiny, pair_table):
     per_language = tiny.pairs.per_language
     assert len(pair_table) == per_language * len(tiny.pairs.languages)
-    for language, group in pair_table.groupby("language"):
+    for _, group in pair_table.groupby("language"):
         assert len(group) == per_language
         assert (group.label == 1).sum() == per_language // 2
         assert (group.label == -1).sum() == per_language - per_language // 2

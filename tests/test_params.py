@@ -1,6 +1,6 @@
 import pytest
-
 from conftest import with_overrides
+
 from pipeline.params import ParamsError, load_params, parse_params
 
 

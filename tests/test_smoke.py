@@ -13,7 +13,6 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-
 from conftest import ROOT, with_overrides
 
 STAGES = ("collect", "pairs", "data_report")

@@ -1,19 +1,30 @@
+# Each stage: its script, the package modules it imports (directly or through the env), the
+# params it reads, and the one folder it owns. `dvc dag` draws the graph.
 stages:
   collect:
     cmd: python -m pipeline.stages.collect
     deps:
       - pipeline/stages/collect.py
+      - pipeline/stages/paths.py
+      - pipeline/__init__.py
       - pipeline/env.py
       - pipeline/reward.py
       - pipeline/render.py
       - pipeline/pilot.py
       - pipeline/regions.py
       - pipeline/lexicon.py
-      - pipeline/data/lexicon.json
+      - pipeline/suites.py
+      - pipeline/params.py
       - pipeline/datasets.py
+      - pipeline/data/lexicon.json
+      - pipeline/data/suites.json
     params:
       - seed
-      - collect
+      - collect.episodes
+      - collect.frames_per_region
+      - collect.frame_every
+      - collect.noise
+      - collect.routes
     outs:
       - data/raw
 
@@ -21,13 +32,18 @@ stages:
     cmd: python -m pipeline.stages.pairs
     deps:
       - pipeline/stages/pairs.py
-      - pipeline/datasets.py
+      - pipeline/stages/paths.py
       - pipeline/lexicon.py
+      - pipeline/regions.py
+      - pipeline/params.py
+      - pipeline/datasets.py
       - pipeline/data/lexicon.json
       - data/raw/frames.parquet
     params:
       - seed
-      - pairs
+      - pairs.languages
+      - pairs.per_language
+      - pairs.split
     outs:
       - data/pairs
 
@@ -35,13 +51,17 @@ stages:
     cmd: python -m pipeline.stages.data_report
     deps:
       - pipeline/stages/data_report.py
+      - pipeline/stages/paths.py
       - pipeline/fonts.py
+      - pipeline/lexicon.py
+      - pipeline/params.py
+      - pipeline/datasets.py
       - data/raw
       - data/pairs
     params:
       - seed
       - pairs.languages
-      - data_report
+      - data_report.samples
     outs:
       - reports/data:
           cache: false

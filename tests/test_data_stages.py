@@ -8,8 +8,9 @@ import pytest
 from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_table, write_table
 from pipeline.params import parse_params
 from pipeline.regions import REGIONS, region_of
-from pipeline.stages.collect import INDEX, collect
+from pipeline.stages.collect import collect
 from pipeline.stages.pairs import build_pairs
+from pipeline.stages.paths import FRAMES_INDEX
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +49,7 @@ def test_the_same_seed_gives_byte_identical_files(tiny, collected, tmp_path):
     out, frames = collected
     again = tmp_path / "raw"
     collect(tiny.collect, tiny.seed, again)
-    assert (again / INDEX).read_bytes() == (out / INDEX).read_bytes()
+    assert (again / FRAMES_INDEX.name).read_bytes() == (out / FRAMES_INDEX.name).read_bytes()
     for file in frames.column("file").to_pylist():
         assert (again / file).read_bytes() == (out / file).read_bytes()
     write_table(build_pairs(frames, tiny.pairs, tiny.seed), tmp_path / "a.parquet", PAIRS_SCHEMA)

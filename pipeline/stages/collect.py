@@ -28,10 +28,7 @@ from pipeline.lexicon import default_lexicon
 from pipeline.params import CollectParams, load_params
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import REGIONS, WORLD_H, WORLD_W
-
-OUT = FilePath("data/raw")
-FRAMES_DIR = "frames"
-INDEX = "frames.parquet"
+from pipeline.stages import paths
 
 
 class CollectionError(RuntimeError):
@@ -91,7 +88,7 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
 
     if out.exists():
         shutil.rmtree(out)
-    (out / FRAMES_DIR).mkdir(parents=True)
+    (out / paths.FRAMES_DIR).mkdir(parents=True)
     rows = []
     total = sum(len(steps) for steps in chosen.values())
     with tqdm(total=total, desc="collect: rendering", unit="frame") as bar:
@@ -104,7 +101,7 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
                 if state.region != chosen[episode][step]:
                     raise RuntimeError(f"episode {episode} did not replay identically (step {step})")
                 frame_id = len(rows)
-                file = f"{FRAMES_DIR}/{frame_id:05d}.png"
+                file = f"{paths.FRAMES_DIR}/{frame_id:05d}.png"
                 ok, png = cv2.imencode(".png", cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
                 assert ok
                 (out / file).write_bytes(png.tobytes())
@@ -133,14 +130,14 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
                 )
                 bar.update()
     table = pa.Table.from_pylist(rows, schema=FRAMES_SCHEMA)
-    write_table(table, out / INDEX, FRAMES_SCHEMA)
+    write_table(table, out / paths.FRAMES_INDEX.name, FRAMES_SCHEMA)
     return table
 
 
 def main() -> None:
     params = load_params()
-    table = collect(params.collect, params.seed, OUT)
-    print(f"collect: {table.num_rows} frames in {OUT / FRAMES_DIR}, index {OUT / INDEX}")
+    table = collect(params.collect, params.seed, paths.RAW)
+    print(f"collect: {table.num_rows} frames in {paths.RAW / paths.FRAMES_DIR}, index {paths.FRAMES_INDEX}")
 
 
 if __name__ == "__main__":

@@ -19,9 +19,8 @@ from pipeline.fonts import font_for
 from pipeline.lexicon import default_lexicon
 from pipeline.params import SPLITS, load_params
 from pipeline.regions import REGIONS
-from pipeline.stages import collect, pairs
+from pipeline.stages import paths
 
-OUT = FilePath("reports/data")
 COLUMNS_PER_ROW = 4
 CAPTION_H = 58
 TRUE_COLOR, FALSE_COLOR, CAPTION_COLOR = (16, 128, 48), (192, 32, 32), (40, 40, 40)
@@ -101,17 +100,18 @@ def count_tables(pair_table: pd.DataFrame, frames: pd.DataFrame) -> tuple[str, p
 
 def main() -> None:
     params = load_params()
-    frames = read_table(collect.OUT / collect.INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
-    pair_table = read_table(pairs.OUT / pairs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
-    if OUT.exists():
-        shutil.rmtree(OUT)
-    OUT.mkdir(parents=True)
+    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
+    pair_table = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
+    out = paths.DATA_REPORT
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
     samples = sample_pairs(pair_table, params.data_report.samples, params.pairs.languages, params.seed)
-    pairs_picture(samples, frames, collect.OUT).save(OUT / "pairs.png", optimize=True)
+    pairs_picture(samples, frames, paths.RAW).save(out / "pairs.png", optimize=True)
     markdown, long = count_tables(pair_table, frames)
-    (OUT / "counts.md").write_text(markdown, encoding="utf-8")
-    long.to_csv(OUT / "counts.csv", index=False)
-    print(f"data_report: {OUT / 'pairs.png'}, {OUT / 'counts.md'}")
+    (out / "counts.md").write_text(markdown, encoding="utf-8")
+    long.to_csv(out / "counts.csv", index=False)
+    print(f"data_report: {out / 'pairs.png'}, {out / 'counts.md'}")
 
 
 if __name__ == "__main__":

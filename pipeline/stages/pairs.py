@@ -9,8 +9,6 @@ frame belongs to one split (train / validation / test, drawn per region), so no 
 
 from __future__ import annotations
 
-from pathlib import Path as FilePath
-
 import numpy as np
 import pyarrow as pa
 
@@ -18,10 +16,7 @@ from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_ta
 from pipeline.lexicon import default_lexicon
 from pipeline.params import SPLITS, PairsParams, load_params
 from pipeline.regions import REGIONS
-from pipeline.stages import collect
-
-OUT = FilePath("data/pairs")
-PAIRS_FILE = "pairs.parquet"
+from pipeline.stages import paths
 
 
 def assign_splits(frame_ids: np.ndarray, regions: np.ndarray, shares: dict[str, float], rng) -> dict[int, str]:
@@ -91,10 +86,10 @@ def build_pairs(frames: pa.Table, params: PairsParams, seed: int) -> pa.Table:
 
 def main() -> None:
     params = load_params()
-    frames = read_table(collect.OUT / collect.INDEX, FRAMES_SCHEMA, made_by="collect")
+    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect")
     table = build_pairs(frames, params.pairs, params.seed)
-    write_table(table, OUT / PAIRS_FILE, PAIRS_SCHEMA)
-    print(f"pairs: {table.num_rows} pairs ({len(params.pairs.languages)} languages) in {OUT / PAIRS_FILE}")
+    write_table(table, paths.PAIRS_FILE, PAIRS_SCHEMA)
+    print(f"pairs: {table.num_rows} pairs ({len(params.pairs.languages)} languages) in {paths.PAIRS_FILE}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,10 @@
+"""Where each stage writes: one output folder per stage, named once here for all stages."""
+
+from pathlib import Path
+
+RAW = Path("data/raw")  # stage collect
+FRAMES_INDEX = RAW / "frames.parquet"
+FRAMES_DIR = "frames"  # PNG files, relative to RAW (the index stores relative paths)
+PAIRS = Path("data/pairs")  # stage pairs
+PAIRS_FILE = PAIRS / "pairs.parquet"
+DATA_REPORT = Path("reports/data")  # stage data_report

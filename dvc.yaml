@@ -65,3 +65,62 @@ stages:
     outs:
       - reports/data:
           cache: false
+
+  train_encoders:
+    cmd: python -m pipeline.stages.train_encoders
+    deps:
+      - pipeline/stages/train_encoders.py
+      - pipeline/stages/paths.py
+      - pipeline/encoders.py
+      - pipeline/lexicon.py
+      - pipeline/params.py
+      - pipeline/datasets.py
+      - data/raw
+      - data/pairs
+    params:
+      - seed
+      - encoders.embedding_dim
+      - encoders.downsample
+      - encoders.epochs
+      - encoders.batch_size
+      - encoders.learning_rate
+      - encoders.margin
+      - encoders.patience
+    outs:
+      - models/encoders
+      - reports/encoders:
+          cache: false
+
+  embedding_report:
+    cmd: python -m pipeline.stages.embedding_report
+    deps:
+      - pipeline/stages/embedding_report.py
+      - pipeline/stages/paths.py
+      - pipeline/encoders.py
+      - pipeline/fonts.py
+      - pipeline/lexicon.py
+      - pipeline/params.py
+      - pipeline/datasets.py
+      - data/raw
+      - data/pairs
+      - models/encoders
+    params:
+      - seed
+      - pairs.languages
+    outs:
+      - reports/embeddings:
+          cache: false
+
+metrics:
+  - reports/embeddings/metrics.json
+  - reports/encoders/metrics.json
+
+plots:
+  - encoder loss (paper Figure 6):
+      template: linear
+      x: step
+      y:
+        reports/encoders/plots/metrics/train/loss.tsv: loss
+        reports/encoders/plots/metrics/validation/loss.tsv: loss
+      x_label: epoch
+      y_label: cosine embedding loss

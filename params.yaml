@@ -2,10 +2,11 @@
 seed: 0
 
 collect:
-  episodes: 260          # scripted-pilot episodes, cycling through the routes
-  frames_per_region: 100 # balanced: 900 frames in all
-  frame_every: 5         # candidate frames every 5th step (0.1 s apart)
+  episodes: 600          # scripted-pilot episodes, cycling through the routes
+  frames_per_region: 300 # balanced: 2,700 frames for the 3,504 pairs
+  frame_every: 3         # candidate frames every 3rd step (0.06 s apart)
   noise: 0.3             # pilot action noise: varied positions, tilts and flames
+  boundary_margin: 0.3   # world units (4.5 px) kept from region borders: no ambiguous labels
   routes:
     # the 9 training routes of paper Table 6
     - top center, middle center, bottom center
@@ -30,3 +31,12 @@ pairs:
 
 data_report:
   samples: 16
+
+encoders:
+  embedding_dim: 10      # the paper's
+  downsample: 4          # the CNN area-pools the 200x300 frame to 50x75 first
+  epochs: 600            # the paper's (an upper bound: early stopping)
+  batch_size: 64         # the paper's
+  learning_rate: 1.0e-4  # the paper's (Adam)
+  margin: 0.0            # CosineEmbeddingLoss margin
+  patience: 40           # epochs without a better validation loss before stopping

@@ -125,3 +125,49 @@ def bench_env(steps: int = 3000, rounds: int = 5, seed: int = 0) -> str:
         f"| speed-up | {frames['ours'] / frames['gymnasium']:.1f}x |",
     ]
     return "\n".join(lines)
+
+
+def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
+    """Latency of the image and text encoders on one CPU thread, as a Markdown table."""
+    import torch
+
+    from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
+    from pipeline.lexicon import default_lexicon
+    from pipeline.regions import REGIONS
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        lexicon = default_lexicon()
+        texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+        torch.manual_seed(seed)
+        model = BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).eval()
+        frames = np.random.default_rng(seed).integers(0, 256, size=(16, FRAME_H, FRAME_W, 3), dtype=np.uint8)
+
+        def per_call(fn) -> float:
+            for _ in range(10):
+                fn()
+            times = []
+            for _ in range(repeats):
+                start = time.perf_counter()
+                fn()
+                times.append(time.perf_counter() - start)
+            return median(times)
+
+        one = per_call(lambda: model.embed_frames(frames[:1]))
+        batch = per_call(lambda: model.embed_frames(frames))
+        text = per_call(lambda: model.embed_texts(texts[:1]))
+    finally:
+        torch.set_num_threads(threads)
+    parameters = sum(p.numel() for p in model.image.parameters())
+    return "\n".join(
+        [
+            f"Machine: {machine_description()}; torch {torch.__version__}, 1 thread, median of {repeats} calls.",
+            "",
+            "| encoder | ms per call | ms per item |",
+            "|---|---:|---:|",
+            f"| CNN, 1 frame ({parameters:,} parameters) | {one * 1e3:.3f} | {one * 1e3:.3f} |",
+            f"| CNN, batch of 16 frames | {batch * 1e3:.3f} | {batch * 1e3 / 16:.3f} |",
+            f"| character GRU, 1 phrase | {text * 1e3:.3f} | {text * 1e3:.3f} |",
+        ]
+    )

@@ -9,9 +9,12 @@ from pipeline.lexicon import InstructionError
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from pipeline.bench import bench_env
+    from pipeline.bench import bench_encoders, bench_env
 
-    print(bench_env(steps=args.steps, rounds=args.rounds, seed=args.seed))
+    if args.what == "env":
+        print(bench_env(steps=args.steps, rounds=args.rounds, seed=args.seed))
+    else:
+        print(bench_encoders(seed=args.seed))
     return 0
 
 
@@ -27,7 +30,11 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
 
     bench = commands.add_parser("bench", help="measure steps/s side by side (see pipeline/bench.py)")
-    bench.add_argument("what", choices=["env"], help="env: plain vs guided env, frames vs Gymnasium's render")
+    bench.add_argument(
+        "what",
+        choices=["env", "encoders"],
+        help="env: plain vs guided env, frames vs Gymnasium's render; encoders: CNN and GRU latency",
+    )
     bench.add_argument("--steps", type=int, default=3000, help="steps per round (default 3000)")
     bench.add_argument("--rounds", type=int, default=5, help="interleaved rounds (default 5)")
     bench.add_argument("--seed", type=int, default=0)

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 from pathlib import Path as FilePath
 
+import cv2
+import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
@@ -79,3 +82,14 @@ def read_table(path: str | FilePath, schema: pa.Schema, made_by: str) -> pa.Tabl
         found = ", ".join(f"{f.name}: {f.type}" for f in table.schema)
         raise DatasetError(f"{path} has columns [{found}], expected [{expected}]; {hint}")
     return table
+
+
+def load_frames(frames: pd.DataFrame, raw_dir: FilePath) -> np.ndarray:
+    """Decode the PNG frames listed in a frames index, as RGB ``uint8``."""
+    images = np.empty((len(frames), 200, 300, 3), dtype=np.uint8)
+    for row, file in enumerate(frames.file):
+        image = cv2.imread(str(raw_dir / file), cv2.IMREAD_COLOR)
+        if image is None:
+            raise FileNotFoundError(f"{raw_dir / file} is missing or unreadable; run `dvc repro collect`")
+        images[row] = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return images

@@ -34,6 +34,9 @@ class CollectParams:
     """Only every n-th step of an episode is a candidate frame (neighbouring frames look alike)."""
     noise: float
     """Standard deviation of the pilot's action noise (diverse positions, tilts, flames)."""
+    boundary_margin: float
+    """World units a frame's lander must be from every region border (clear labels, as a person
+    labelling snapshots would choose; 0.3 units is 4.5 pixels of the 200 x 300 frame)."""
     routes: tuple[str, ...]
     """Instructions the pilot flies; together they must visit all 9 regions."""
 
@@ -54,11 +57,26 @@ class DataReportParams:
 
 
 @dataclass(frozen=True)
+class EncodersParams:
+    embedding_dim: int
+    downsample: int
+    """Area-pooling factor the CNN applies to the 200 x 300 frame first."""
+    epochs: int
+    batch_size: int
+    learning_rate: float
+    margin: float
+    """``CosineEmbeddingLoss`` margin: false pairs are pushed below this cosine."""
+    patience: int
+    """Stop after this many epochs without a better validation loss."""
+
+
+@dataclass(frozen=True)
 class Params:
     seed: int
     collect: CollectParams
     pairs: PairsParams
     data_report: DataReportParams
+    encoders: EncodersParams
 
 
 class _Section:
@@ -107,7 +125,9 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         raise ParamsError(f"{PARAMS_FILE}: 'seed' must be an integer >= 0, not {seed!r}")
     lexicon = default_lexicon()
 
-    collect = _Section(document, "collect", ("episodes", "frames_per_region", "frame_every", "noise", "routes"))
+    collect = _Section(
+        document, "collect", ("episodes", "frames_per_region", "frame_every", "noise", "boundary_margin", "routes")
+    )
     routes = collect.strings("routes")
     for route in routes:
         try:
@@ -132,6 +152,14 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         raise ParamsError(f"{PARAMS_FILE}: 'pairs.split' shares must be positive and sum to 1, not {shares}")
 
     report = _Section(document, "data_report", ("samples",))
+    encoders = _Section(
+        document,
+        "encoders",
+        ("embedding_dim", "downsample", "epochs", "batch_size", "learning_rate", "margin", "patience"),
+    )
+    margin = encoders.number("margin", minimum=-1.0)
+    if margin > 1.0:
+        raise ParamsError(f"{PARAMS_FILE}: 'encoders.margin' must be a cosine in [-1, 1], not {margin}")
     return Params(
         seed=seed,
         collect=CollectParams(
@@ -139,10 +167,20 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             frames_per_region=collect.integer("frames_per_region", 1),
             frame_every=collect.integer("frame_every", 1),
             noise=collect.number("noise"),
+            boundary_margin=collect.number("boundary_margin"),
             routes=routes,
         ),
         pairs=PairsParams(languages=languages, per_language=pairs.integer("per_language", 2), split=shares),
         data_report=DataReportParams(samples=report.integer("samples", 2)),
+        encoders=EncodersParams(
+            embedding_dim=encoders.integer("embedding_dim", 1),
+            downsample=encoders.integer("downsample", 1),
+            epochs=encoders.integer("epochs", 1),
+            batch_size=encoders.integer("batch_size", 1),
+            learning_rate=encoders.number("learning_rate", minimum=1e-12),
+            margin=margin,
+            patience=encoders.integer("patience", 1),
+        ),
     )
 
 

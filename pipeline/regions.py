@@ -57,3 +57,11 @@ def region_bounds(region: str) -> tuple[float, float, float, float]:
     row, column = divmod(region_index(region), len(COLUMNS))
     y_max = WORLD_H - row * REGION_H
     return (column * REGION_W, (column + 1) * REGION_W, y_max - REGION_H, y_max)
+
+
+def distance_to_border(x: float, y: float) -> float:
+    """World distance from ``(x, y)`` to the nearest border between two regions."""
+    return min(
+        min(abs(x - k * REGION_W) for k in range(1, len(COLUMNS))),
+        min(abs(y - k * REGION_H) for k in range(1, len(ROWS))),
+    )

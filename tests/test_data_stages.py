@@ -7,7 +7,7 @@ import pytest
 
 from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_table, write_table
 from pipeline.params import parse_params
-from pipeline.regions import REGIONS, region_of
+from pipeline.regions import REGIONS, distance_to_border, region_of
 from pipeline.stages.collect import collect
 from pipeline.stages.pairs import build_pairs
 from pipeline.stages.paths import FRAMES_INDEX
@@ -43,6 +43,11 @@ def test_frames_decode_to_200x300_rgb_and_match_their_label(collected):
         image = cv2.imread(str(out / row.file), cv2.IMREAD_UNCHANGED)
         assert image.shape == (200, 300, 3) and image.dtype == np.uint8
     assert all(region_of(r.x, r.y) == r.region for r in table.itertuples())
+
+
+def test_frames_keep_clear_of_region_borders(tiny, collected):
+    table = collected[1].to_pandas()
+    assert all(distance_to_border(r.x, r.y) >= tiny.collect.boundary_margin for r in table.itertuples())
 
 
 def test_the_same_seed_gives_byte_identical_files(tiny, collected, tmp_path):

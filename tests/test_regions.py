@@ -1,6 +1,16 @@
 import pytest
 
-from pipeline.regions import REGION_H, REGION_W, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center, region_of
+from pipeline.regions import (
+    REGION_H,
+    REGION_W,
+    REGIONS,
+    WORLD_H,
+    WORLD_W,
+    distance_to_border,
+    region_bounds,
+    region_center,
+    region_of,
+)
 
 
 def test_nine_regions_row_major():
@@ -29,3 +39,10 @@ def test_points_off_screen_belong_to_the_nearest_region():
 def test_start_and_pad():
     assert region_of(WORLD_W / 2, WORLD_H) == "top center"  # where LunarLander drops the lander
     assert region_of(WORLD_W / 2, WORLD_H / 4 + 0.6) == "bottom center"  # resting on the pad
+
+
+def test_distance_to_border():
+    assert distance_to_border(REGION_W + 0.2, WORLD_H - 1.0) == pytest.approx(0.2)
+    assert distance_to_border(WORLD_W / 2, REGION_H - 0.05) == pytest.approx(0.05)
+    center_x, center_y = region_center("middle center")
+    assert distance_to_border(center_x, center_y) == pytest.approx(REGION_H / 2)

@@ -5,9 +5,10 @@ RL time) and ``data/raw/frames.parquet`` (one row per frame: region label, lande
 came from; schema ``pipeline.datasets.FRAMES_SCHEMA``).
 
 Two passes keep it cheap and balanced: the first flies every episode and lists candidate steps
-(every ``frame_every``-th step with the lander on screen) by region; ``frames_per_region`` of each
-region's candidates are drawn at random; the second pass replays the episodes that hold a drawn
-step (same seeds, so the same flight) and renders only those steps.
+by region (every ``frame_every``-th step with the lander on screen and at least
+``boundary_margin`` from every region border, so that no label is a matter of a pixel);
+``frames_per_region`` of each region's candidates are drawn at random; the second pass replays
+the episodes that hold a drawn step (same seeds, so the same flight) and renders only those.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from pipeline.datasets import FRAMES_SCHEMA, write_table
 from pipeline.lexicon import default_lexicon
 from pipeline.params import CollectParams, load_params
 from pipeline.pilot import ScriptedPilot
-from pipeline.regions import REGIONS, WORLD_H, WORLD_W
+from pipeline.regions import REGIONS, WORLD_H, WORLD_W, distance_to_border
 from pipeline.stages import paths
 
 
@@ -40,19 +41,24 @@ def episode_seeds(seed: int, episodes: int) -> np.ndarray:
     return np.random.default_rng(seed).integers(0, 2**31 - 1, size=(episodes, 2))
 
 
-def fly(route, env_seed: int, pilot_seed: int, noise: float, keep_every: int, wanted=None):
-    """Fly one episode; yield ``(step, observation, env)`` at candidate steps (or at ``wanted`` ones)."""
+def fly(route, env_seed: int, pilot_seed: int, params: CollectParams, wanted=None):
+    """Fly one episode; yield ``(step, observation, env)`` at candidate steps (or at ``wanted`` ones).
+
+    A candidate step is every ``frame_every``-th one with the lander on screen and at least
+    ``boundary_margin`` from every region border.
+    """
     env = gym.make("GuidedLunarLander-v0", render_mode="rgb_array")
-    pilot = ScriptedPilot(noise=noise, seed=int(pilot_seed))
+    pilot = ScriptedPilot(noise=params.noise, seed=int(pilot_seed))
     env.reset(seed=int(env_seed), options={"instruction": route})
     lander = env.unwrapped
     step = 0
     while True:
         observation, _, terminated, truncated, _ = env.step(pilot.act(lander))
         step += 1
-        if step % keep_every == 0 and (wanted is None or step in wanted):
+        if step % params.frame_every == 0 and (wanted is None or step in wanted):
             x, y = lander.lander.position
-            if 0.0 <= x <= WORLD_W and 0.0 <= y <= WORLD_H:
+            on_screen = 0.0 <= x <= WORLD_W and 0.0 <= y <= WORLD_H
+            if on_screen and distance_to_border(x, y) >= params.boundary_margin:
                 yield step, observation, env
         if terminated or truncated:
             break
@@ -68,7 +74,7 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
     candidates: dict[str, list[tuple[int, int]]] = defaultdict(list)  # region -> (episode, step)
     for episode in tqdm(range(params.episodes), desc="collect: flying", unit="episode"):
         route = routes[episode % len(routes)]
-        for step, observation, env in fly(route, *seeds[episode], params.noise, params.frame_every):
+        for step, observation, env in fly(route, *seeds[episode], params):
             candidates[env.unwrapped.lander_state(observation).region].append((episode, step))
 
     short = {r: len(candidates[r]) for r in REGIONS if len(candidates[r]) < params.frames_per_region}
@@ -95,7 +101,7 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
         for episode in sorted(chosen):
             route = routes[episode % len(routes)]
             wanted = chosen[episode]
-            for step, observation, env in fly(route, *seeds[episode], params.noise, params.frame_every, wanted):
+            for step, observation, env in fly(route, *seeds[episode], params, wanted):
                 lander = env.unwrapped
                 state = lander.lander_state(observation)
                 if state.region != chosen[episode][step]:

@@ -3,8 +3,9 @@
 Output: ``data/pairs/pairs.parquet`` (schema ``pipeline.datasets.PAIRS_SCHEMA``): for each language,
 ``pairs.per_language`` pairs (the paper: 876), half true (label 1: the text names the frame's
 region) and half false (label -1: another region's text, the 8 other regions used evenly). Pairs
-are spread evenly over the 9 frame regions, a frame is used at most once per language, and every
-frame belongs to one split (train / validation / test, drawn per region), so no frame is in two.
+are spread evenly over the 9 frame regions; a frame is used at most once per language, and by
+several languages only when there are too few frames for all of them to differ. Every frame
+belongs to one split (train / validation / test, drawn per region), so no frame is in two.
 """
 
 from __future__ import annotations
@@ -47,6 +48,10 @@ def build_pairs(frames: pa.Table, params: PairsParams, seed: int) -> pa.Table:
     regions = np.array(frames.column("region").to_pylist())
     split_of = assign_splits(frame_ids, regions, params.split, rng)
 
+    # Each region's frames in one shuffled deck that the languages draw from in turn, cyclically:
+    # frames repeat across languages only once the deck is used up, and never within a language.
+    decks = {region: rng.permutation(frame_ids[regions == region]) for region in REGIONS}
+    drawn = dict.fromkeys(REGIONS, 0)
     true_total = params.per_language // 2
     rows = []
     for lang_index, language in enumerate(params.languages):
@@ -54,14 +59,15 @@ def build_pairs(frames: pa.Table, params: PairsParams, seed: int) -> pa.Table:
         false_counts = spread(params.per_language - true_total, len(REGIONS), offset=lang_index + len(REGIONS) // 2)
         language_rows = []
         for region_index, region in enumerate(REGIONS):
-            pool = frame_ids[regions == region]
+            deck = decks[region]
             needed = true_counts[region_index] + false_counts[region_index]
-            if len(pool) < needed:
+            if len(deck) < needed:
                 raise DatasetError(
                     f"pairs.per_language={params.per_language} needs {needed} frames of '{region}' per language, "
-                    f"but data/raw has {len(pool)}: raise collect.frames_per_region and rerun `dvc repro`"
+                    f"but data/raw has {len(deck)}: raise collect.frames_per_region and rerun `dvc repro`"
                 )
-            picked = rng.choice(pool, size=needed, replace=False)
+            picked = deck[np.arange(drawn[region], drawn[region] + needed) % len(deck)]
+            drawn[region] += needed
             others = [r for r in REGIONS if r != region]
             first_other = int(rng.integers(len(others)))
             for k, frame_id in enumerate(picked.tolist()):

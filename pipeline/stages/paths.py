@@ -8,3 +8,6 @@ FRAMES_DIR = "frames"  # PNG files, relative to RAW (the index stores relative p
 PAIRS = Path("data/pairs")  # stage pairs
 PAIRS_FILE = PAIRS / "pairs.parquet"
 DATA_REPORT = Path("reports/data")  # stage data_report
+ENCODERS = Path("models/encoders")  # stage train_encoders
+ENCODERS_REPORT = Path("reports/encoders")  # its training curves (dvclive)
+EMBEDDINGS_REPORT = Path("reports/embeddings")  # stage embedding_report

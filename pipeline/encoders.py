@@ -1,0 +1,202 @@
+"""The bimodal encoders: a CNN over 200 x 300 frames and a character RNN over instruction text.
+
+Both map their input to an ``embedding_dim``-dimensional vector (the paper: 10) and are trained
+together so that a frame and the text naming its region have cosine similarity near 1 (paper
+section 4.1; ``pipeline.stages.train_encoders``).
+
+* :class:`ImageEncoder` downsamples inside the network (area pooling) before three strided
+  convolutions, so that it costs a fraction of a millisecond per frame on one CPU core: it runs on
+  every RL step.
+* :class:`TextEncoder` reads Unicode code points of the normalized text (NFC, see
+  ``pipeline.lexicon.normalize``): every script works without an external vocabulary, and a
+  spelling variant still gets an embedding (unknown characters share one index).
+
+:class:`BimodalEncoder` holds both, with the vocabulary and the config needed to rebuild them;
+:meth:`BimodalEncoder.save` / :meth:`BimodalEncoder.load` write and read a folder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path as FilePath
+
+import numpy as np
+import torch
+from torch import nn
+
+from pipeline.lexicon import normalize
+from pipeline.render import FRAME_SHAPE
+
+WEIGHTS_FILE = "weights.pt"
+VOCABULARY_FILE = "vocabulary.json"
+CONFIG_FILE = "config.json"
+PAD, UNKNOWN = 0, 1  # reserved character indices
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """Everything needed to rebuild the encoders (saved as ``config.json``)."""
+
+    embedding_dim: int = 10
+    downsample: int = 4  # area pooling factor before the convolutions
+    channels: tuple[int, ...] = (16, 32, 32)
+    image_hidden: int = 64
+    char_dim: int = 32
+    text_hidden: int = 64
+    batch_norm: bool = True
+    coordinates: bool = False  # CoordConv: x and y input channels
+    frame_shape: tuple[int, int, int] = FRAME_SHAPE
+
+    @classmethod
+    def from_dict(cls, values: dict) -> EncoderConfig:
+        values = dict(values)
+        for key in ("channels", "frame_shape"):
+            if key in values:
+                values[key] = tuple(values[key])
+        return cls(**values)
+
+
+class CharVocabulary:
+    """Code point <-> index; index 0 pads, index 1 stands for any character not seen in training."""
+
+    def __init__(self, characters: Iterable[str]) -> None:
+        self.characters = sorted(set(characters))
+        self._index = {c: i + 2 for i, c in enumerate(self.characters)}
+
+    @classmethod
+    def from_texts(cls, texts: Iterable[str]) -> CharVocabulary:
+        return cls(c for text in texts for c in normalize(text))
+
+    def __len__(self) -> int:
+        return len(self.characters) + 2
+
+    def encode(self, texts: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """Padded index tensor ``(batch, max_length)`` and the lengths of the normalized texts."""
+        normalized = [normalize(t) for t in texts]
+        lengths = torch.tensor([max(len(t), 1) for t in normalized])
+        indices = torch.full((len(texts), int(lengths.max())), PAD, dtype=torch.long)
+        for row, text in enumerate(normalized):
+            indices[row, : len(text)] = torch.tensor([self._index.get(c, UNKNOWN) for c in text], dtype=torch.long)
+        return indices, lengths
+
+
+class ImageEncoder(nn.Module):
+    """``uint8`` frames ``(batch, 200, 300, 3)`` -> embeddings ``(batch, embedding_dim)``."""
+
+    def __init__(self, config: EncoderConfig) -> None:
+        super().__init__()
+        height, width, colors = config.frame_shape
+        self.pool = nn.AvgPool2d(config.downsample)
+        pooled_h, pooled_w = height // config.downsample, width // config.downsample
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, pooled_h), torch.linspace(-1, 1, pooled_w), indexing="ij")
+        self.register_buffer("coordinates", torch.stack([xs, ys])[None], persistent=False)
+        layers: list[nn.Module] = []
+        self.use_coordinates = config.coordinates
+        in_channels = colors + 2 if config.coordinates else colors
+        for i, out_channels in enumerate(config.channels):
+            kernel = 5 if i == 0 else 3
+            layers.append(nn.Conv2d(in_channels, out_channels, kernel, stride=2, padding=kernel // 2))
+            if config.batch_norm:
+                layers.append(nn.BatchNorm2d(out_channels))
+            layers.append(nn.ReLU())
+            in_channels = out_channels
+        self.features = nn.Sequential(*layers, nn.Flatten())
+        with torch.no_grad():
+            blank = self.preprocess(torch.zeros(1, height, width, colors, dtype=torch.uint8))
+            flat = self.features(self._with_coordinates(blank)).shape[1]
+        self.head = nn.Sequential(
+            nn.Linear(flat, config.image_hidden), nn.ReLU(), nn.Linear(config.image_hidden, config.embedding_dim)
+        )
+
+    def preprocess(self, frames: torch.Tensor) -> torch.Tensor:
+        """``uint8`` frames -> pooled float images in [0, 1], ``(batch, 3, h / d, w / d)``.
+
+        Parameter-free, so training computes it once per frame (:meth:`from_preprocessed`).
+        """
+        return self.pool(frames.permute(0, 3, 1, 2).float()).div_(255.0)
+
+    def _with_coordinates(self, images: torch.Tensor) -> torch.Tensor:
+        # CoordConv (Liu et al. 2018): x and y channels make "where is the lander" easy to learn.
+        if not self.use_coordinates:
+            return images
+        return torch.cat([images, self.coordinates.expand(len(images), -1, -1, -1)], dim=1)
+
+    def from_preprocessed(self, images: torch.Tensor) -> torch.Tensor:
+        return self.head(self.features(self._with_coordinates(images)))
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.from_preprocessed(self.preprocess(frames))
+
+
+class TextEncoder(nn.Module):
+    """Character indices -> embeddings ``(batch, embedding_dim)`` with a GRU."""
+
+    def __init__(self, config: EncoderConfig, vocabulary_size: int) -> None:
+        super().__init__()
+        self.embed = nn.Embedding(vocabulary_size, config.char_dim, padding_idx=PAD)
+        self.rnn = nn.GRU(config.char_dim, config.text_hidden, batch_first=True)
+        self.head = nn.Linear(config.text_hidden, config.embedding_dim)
+
+    def forward(self, indices: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
+        packed = nn.utils.rnn.pack_padded_sequence(self.embed(indices), lengths, batch_first=True, enforce_sorted=False)
+        _, last = self.rnn(packed)
+        return self.head(last[-1])
+
+
+class BimodalEncoder(nn.Module):
+    """The image and text encoders, their vocabulary and config."""
+
+    def __init__(self, config: EncoderConfig, vocabulary: CharVocabulary) -> None:
+        super().__init__()
+        self.config = config
+        self.vocabulary = vocabulary
+        self.image = ImageEncoder(config)
+        self.text = TextEncoder(config, len(vocabulary))
+
+    def encode_texts(self, texts: Sequence[str]) -> torch.Tensor:
+        return self.text(*self.vocabulary.encode(texts))
+
+    @torch.no_grad()
+    def embed_texts(self, texts: Sequence[str]) -> np.ndarray:
+        """Text embeddings as a float32 array (inference mode)."""
+        return self.encode_texts(texts).numpy().astype(np.float32)
+
+    @torch.no_grad()
+    def embed_frames(self, frames: np.ndarray) -> np.ndarray:
+        """Image embeddings of ``uint8`` frames ``(batch, 200, 300, 3)`` as a float32 array."""
+        return self.image(torch.from_numpy(np.ascontiguousarray(frames))).numpy().astype(np.float32)
+
+    def save(self, folder: str | FilePath) -> None:
+        folder = FilePath(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        torch.save(self.state_dict(), folder / WEIGHTS_FILE)
+        (folder / VOCABULARY_FILE).write_text(
+            json.dumps(self.vocabulary.characters, ensure_ascii=False, indent=0), encoding="utf-8"
+        )
+        (folder / CONFIG_FILE).write_text(json.dumps(asdict(self.config), indent=2) + "\n", encoding="utf-8")
+
+    @classmethod
+    def load(cls, folder: str | FilePath) -> BimodalEncoder:
+        folder = FilePath(folder)
+        missing = [n for n in (WEIGHTS_FILE, VOCABULARY_FILE, CONFIG_FILE) if not (folder / n).exists()]
+        if missing:
+            raise FileNotFoundError(
+                f"{folder} lacks {', '.join(missing)}; the encoders are made by the 'train_encoders' stage: "
+                "run `dvc repro train_encoders`"
+            )
+        config = EncoderConfig.from_dict(json.loads((folder / CONFIG_FILE).read_text(encoding="utf-8")))
+        vocabulary = CharVocabulary(json.loads((folder / VOCABULARY_FILE).read_text(encoding="utf-8")))
+        model = cls(config, vocabulary)
+        model.load_state_dict(torch.load(folder / WEIGHTS_FILE, weights_only=True))
+        return model.eval()
+
+
+def checksum(folder: str | FilePath) -> str:
+    """SHA-256 over the saved files of an encoder folder (what an agent records it was trained with)."""
+    digest = hashlib.sha256()
+    for name in (CONFIG_FILE, VOCABULARY_FILE, WEIGHTS_FILE):
+        digest.update((FilePath(folder) / name).read_bytes())
+    return digest.hexdigest()

@@ -1,0 +1,250 @@
+"""Stage ``embedding_report``: what the trained encoders learned, on the test split.
+
+Outputs in ``reports/embeddings/``:
+
+* ``metrics.json``: pair accuracy (threshold chosen on the validation split) and ROC-AUC of the
+  cosine score; image-to-text retrieval top-1 per language (is a frame's nearest of the 9 region
+  texts the one naming its region?); cross-language agreement (is each region's text nearest to
+  the same region among each other language's 9 texts?);
+* ``text_umap.png`` / ``.csv`` (the paper's Figure 8) and ``image_umap.png`` / ``.csv``;
+* ``table2.md``: the paper's Table 2 (Telugu "top left" against the other Telugu regions) beside
+  ours; ``text_similarity.png`` / ``.csv``: all region texts against each other;
+* ``README.md``: all of it on one page.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path as FilePath
+
+import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
+import numpy as np
+import pandas as pd
+from sklearn.metrics import roc_auc_score
+
+from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, load_frames, read_table
+from pipeline.encoders import BimodalEncoder
+from pipeline.fonts import font_file
+from pipeline.lexicon import default_lexicon
+from pipeline.params import load_params
+from pipeline.regions import REGIONS
+from pipeline.stages import paths
+
+# Paper Table 2: cosine similarity of Telugu "top left" to other Telugu regions (its top 5).
+PAPER_TABLE_2 = {"middle left": 0.98, "top right": 0.06, "bottom left": 0.05, "top center": 0.02, "middle right": -0.08}
+MARKERS = {"en": "o", "te": "s", "ta": "^", "ml": "D"}
+COLORS = plt.get_cmap("tab10").colors
+
+
+def unit(vectors: np.ndarray) -> np.ndarray:
+    return vectors / np.linalg.norm(vectors, axis=1, keepdims=True).clip(1e-12)
+
+
+def best_threshold(scores: np.ndarray, labels: np.ndarray) -> float:
+    """The cosine threshold with the highest pair accuracy (midpoints between sorted scores)."""
+    candidates = np.concatenate([[-1.0], (np.sort(scores)[1:] + np.sort(scores)[:-1]) / 2, [1.0]])
+    accuracies = [np.mean(np.where(scores > t, 1, -1) == labels) for t in candidates]
+    return float(candidates[int(np.argmax(accuracies))])
+
+
+def region_texts(languages) -> pd.DataFrame:
+    lexicon = default_lexicon()
+    return pd.DataFrame(
+        [{"language": lang, "region": r, "text": lexicon.phrase(r, lang)} for lang in languages for r in REGIONS]
+    )
+
+
+def embedding_metrics(model: BimodalEncoder, pairs: pd.DataFrame, frames: pd.DataFrame, images: np.ndarray) -> dict:
+    """All metrics of ``metrics.json`` (see the module docstring)."""
+    row_of_frame = {frame_id: row for row, frame_id in enumerate(frames.frame_id)}
+    image_embeddings = unit(model.embed_frames(images))
+    texts = sorted(pairs.text.unique())
+    text_embeddings = dict(zip(texts, unit(model.embed_texts(texts)), strict=True))
+
+    def scores(split: str) -> tuple[np.ndarray, np.ndarray]:
+        part = pairs[pairs.split == split]
+        img = image_embeddings[part.frame_id.map(row_of_frame).to_numpy()]
+        txt = np.stack([text_embeddings[t] for t in part.text])
+        return (img * txt).sum(axis=1), part.label.to_numpy()
+
+    threshold = best_threshold(*scores("validation"))
+    test_scores, test_labels = scores("test")
+    metrics = {
+        "pair_accuracy": float(np.mean(np.where(test_scores > threshold, 1, -1) == test_labels)),
+        "pair_roc_auc": float(roc_auc_score(test_labels, test_scores)),
+        "threshold": threshold,
+        "test_pairs": len(test_labels),
+    }
+
+    languages = list(dict.fromkeys(pairs.language))
+    catalogue = region_texts(languages)
+    catalogue_embeddings = unit(model.embed_texts(list(catalogue.text)))
+    test_frames = frames[frames.frame_id.isin(pairs[pairs.split == "test"].frame_id)]
+    test_images = image_embeddings[test_frames.frame_id.map(row_of_frame).to_numpy()]
+    retrieval = {}
+    for language in languages:
+        rows = (catalogue.language == language).to_numpy()
+        nearest = np.argmax(test_images @ catalogue_embeddings[rows].T, axis=1)
+        retrieval[language] = float(
+            np.mean(catalogue.region[rows].to_numpy()[nearest] == test_frames.region.to_numpy())
+        )
+    metrics["retrieval_top1"] = retrieval
+    metrics["retrieval_top1_min"] = min(retrieval.values())
+    metrics["test_frames"] = len(test_frames)
+
+    agree, total = 0, 0
+    for i, row in catalogue.iterrows():
+        for other in languages:
+            if other == row.language:
+                continue
+            rows = (catalogue.language == other).to_numpy()
+            nearest = np.argmax(catalogue_embeddings[rows] @ catalogue_embeddings[i])
+            agree += catalogue.region[rows].to_numpy()[nearest] == row.region
+            total += 1
+    metrics["cross_language_agreement"] = agree / total if total else None  # undefined for one language
+    return metrics
+
+
+def umap_2d(vectors: np.ndarray, seed: int, neighbours: int) -> np.ndarray:
+    import umap  # slow to import (numba): only here
+
+    reducer = umap.UMAP(n_neighbors=min(neighbours, len(vectors) - 1), min_dist=0.3, random_state=seed, n_jobs=1)
+    return reducer.fit_transform(vectors)
+
+
+def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
+    figure, axes = plt.subplots(figsize=(7, 5.5))
+    for language, marker in MARKERS.items():
+        for k, region in enumerate(REGIONS):
+            part = points[(points.language == language) & (points.region == region)]
+            axes.scatter(
+                part.umap_x, part.umap_y, marker=marker, color=COLORS[k], s=70, edgecolor="black", linewidth=0.5
+            )
+    handles = [plt.Line2D([], [], color=COLORS[k], marker="o", linestyle="", label=r) for k, r in enumerate(REGIONS)]
+    handles += [plt.Line2D([], [], color="grey", marker=m, linestyle="", label=lang) for lang, m in MARKERS.items()]
+    axes.legend(handles=handles, fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    axes.set_title("UMAP of region text embeddings (colour: region, marker: language)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
+    figure, axes = plt.subplots(figsize=(7, 5.5))
+    for k, region in enumerate(REGIONS):
+        part = points[points.region == region]
+        axes.scatter(part.umap_x, part.umap_y, color=COLORS[k], s=14, label=region)
+    axes.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    axes.set_title("UMAP of test-frame image embeddings (colour: the frame's region)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_similarity(similarity: pd.DataFrame, path: FilePath) -> None:
+    figure, axes = plt.subplots(figsize=(11, 10))
+    image = axes.imshow(similarity.to_numpy(), cmap="RdBu_r", vmin=-1, vmax=1)
+    labels = list(similarity.index)
+    # Labelled "language: region" rather than in each script: tick labels take one font.
+    axes.set_xticks(range(len(labels)), labels, rotation=90, fontsize=7)
+    axes.set_yticks(range(len(labels)), labels, fontsize=7)
+    figure.colorbar(image, fraction=0.04)
+    axes.set_title("Cosine similarity of all region texts")
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def table_2(model: BimodalEncoder) -> pd.DataFrame:
+    texts = region_texts(["te"])
+    embeddings = unit(model.embed_texts(list(texts.text)))
+    anchor = embeddings[list(texts.region).index("top left")]
+    others = texts.assign(ours=embeddings @ anchor)
+    others = others[others.region != "top left"].sort_values("ours", ascending=False)
+    others["paper"] = others.region.map(PAPER_TABLE_2)
+    return others[["region", "text", "ours", "paper"]].reset_index(drop=True)
+
+
+def main() -> None:
+    params = load_params()
+    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
+    pairs = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
+    model = BimodalEncoder.load(paths.ENCODERS)
+    font_file("Latin")  # fail early, before the slow part, if the fonts are missing
+    images = load_frames(frames, paths.RAW)
+    out = paths.EMBEDDINGS_REPORT
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+
+    metrics = embedding_metrics(model, pairs, frames, images)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+
+    catalogue = region_texts(params.pairs.languages)
+    text_vectors = model.embed_texts(list(catalogue.text))
+    xy = umap_2d(text_vectors, params.seed, neighbours=8)
+    text_points = catalogue.assign(umap_x=xy[:, 0], umap_y=xy[:, 1])
+    text_points.to_csv(out / "text_umap.csv", index=False)
+    plot_text_umap(text_points, out / "text_umap.png")
+
+    test_frames = frames[frames.frame_id.isin(pairs[pairs.split == "test"].frame_id)].reset_index(drop=True)
+    row_of_frame = {frame_id: row for row, frame_id in enumerate(frames.frame_id)}
+    image_vectors = model.embed_frames(images[test_frames.frame_id.map(row_of_frame).to_numpy()])
+    xy = umap_2d(image_vectors, params.seed, neighbours=15)
+    image_points = test_frames[["frame_id", "region"]].assign(umap_x=xy[:, 0], umap_y=xy[:, 1])
+    image_points.to_csv(out / "image_umap.csv", index=False)
+    plot_image_umap(image_points, out / "image_umap.png")
+
+    labels = [f"{lang}: {region}" for lang, region in zip(catalogue.language, catalogue.region, strict=True)]
+    unit_text = unit(text_vectors)
+    similarity = pd.DataFrame(unit_text @ unit_text.T, index=labels, columns=labels).round(4)
+    similarity.to_csv(out / "text_similarity.csv")
+    plot_similarity(similarity, out / "text_similarity.png")
+
+    table = table_2(model).head(5)
+    table_md = table.to_markdown(index=False, floatfmt=".2f")
+    (out / "table2.md").write_text(table_md + "\n", encoding="utf-8")
+
+    retrieval = " | ".join(f"{lang} {value:.3f}" for lang, value in metrics["retrieval_top1"].items())
+    page = f"""# What the encoders learned (test split)
+
+| metric | value |
+|---|---:|
+| pair accuracy (threshold {metrics["threshold"]:.3f}, chosen on validation) | {metrics["pair_accuracy"]:.3f} |
+| pair ROC-AUC of the cosine score | {metrics["pair_roc_auc"]:.3f} |
+| image-to-text retrieval top-1, per language | {retrieval} |
+| cross-language agreement | {metrics["cross_language_agreement"]:.3f} |
+
+{metrics["test_pairs"]} test pairs over {metrics["test_frames"]} test frames.
+
+## Text embeddings (the paper's Figure 8)
+
+![text UMAP](text_umap.png)
+
+Coordinates: `text_umap.csv`.
+
+## Image embeddings
+
+![image UMAP](image_umap.png)
+
+Coordinates: `image_umap.csv`.
+
+## Table 2: Telugu "top left" (ఎగువ ఎడమ) against the other Telugu regions, top 5
+
+{table_md}
+
+The paper's encoder put "middle left" at 0.98, i.e. nearly the same embedding as "top left".
+
+## All region texts
+
+![similarity](text_similarity.png)
+
+Numbers: `text_similarity.csv`.
+"""
+    (out / "README.md").write_text(page, encoding="utf-8")
+    print(f"embedding_report: {json.dumps(metrics)}")
+
+
+if __name__ == "__main__":
+    main()

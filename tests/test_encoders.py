@@ -1,0 +1,148 @@
+import unicodedata
+from dataclasses import replace
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+
+from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, checksum
+from pipeline.lexicon import default_lexicon
+from pipeline.params import parse_params
+from pipeline.regions import REGIONS
+from pipeline.stages.embedding_report import best_threshold, embedding_metrics
+from pipeline.stages.train_encoders import encoder_config, pair_data, train
+
+LEXICON = default_lexicon()
+ALL_TEXTS = [LEXICON.phrase(r, lang) for lang in LEXICON.languages for r in REGIONS]
+
+
+def random_frames(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, size=(n, 200, 300, 3), dtype=np.uint8)
+
+
+@pytest.fixture(scope="module")
+def model() -> BimodalEncoder:
+    torch.manual_seed(0)
+    return BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(ALL_TEXTS)).eval()
+
+
+def test_shapes_and_dtypes(model):
+    images = model.embed_frames(random_frames(3))
+    texts = model.embed_texts(ALL_TEXTS[:5])
+    assert images.shape == (3, 10) and images.dtype == np.float32
+    assert texts.shape == (5, 10) and texts.dtype == np.float32
+
+
+def test_batch_and_single_frame_embeddings_agree(model):
+    frames = random_frames(4)
+    batch = model.embed_frames(frames)
+    single = np.concatenate([model.embed_frames(frames[i : i + 1]) for i in range(4)])
+    np.testing.assert_allclose(batch, single, atol=1e-5)
+
+
+def test_nfc_and_nfd_of_a_telugu_phrase_get_one_embedding(model):
+    phrase = "పైన ఎడమ"  # "upper left"; ై (U+0C48) decomposes into U+0C46 U+0C56
+    decomposed = unicodedata.normalize("NFD", phrase)
+    assert decomposed != phrase
+    np.testing.assert_array_equal(model.embed_texts([phrase]), model.embed_texts([decomposed]))
+
+
+def test_unknown_characters_still_get_an_embedding(model):
+    embedding = model.embed_texts(["ಮೇಲಿನ ಎಡಭಾಗ"])  # Kannada: not in the vocabulary
+    assert np.isfinite(embedding).all()
+
+
+def test_save_and_load_give_identical_embeddings(model, tmp_path):
+    model.save(tmp_path / "encoders")
+    loaded = BimodalEncoder.load(tmp_path / "encoders")
+    frames = random_frames(2)
+    np.testing.assert_array_equal(model.embed_frames(frames), loaded.embed_frames(frames))
+    np.testing.assert_array_equal(model.embed_texts(ALL_TEXTS), loaded.embed_texts(ALL_TEXTS))
+    assert loaded.vocabulary.characters == model.vocabulary.characters
+    assert len(checksum(tmp_path / "encoders")) == 64
+
+
+def test_loading_a_missing_model_names_the_stage(tmp_path):
+    with pytest.raises(FileNotFoundError, match="run `dvc repro train_encoders`"):
+        BimodalEncoder.load(tmp_path)
+
+
+def toy_pairs(n_frames: int = 18) -> tuple[pd.DataFrame, pd.DataFrame, np.ndarray]:
+    """Frames whose brightness encodes their region, and true/false English pairs for them."""
+    rng = np.random.default_rng(0)
+    regions = [REGIONS[i % 9] for i in range(n_frames)]
+    images = np.zeros((n_frames, 200, 300, 3), dtype=np.uint8)
+    for i, region in enumerate(regions):
+        row, column = divmod(REGIONS.index(region), 3)
+        images[i, row * 66 : row * 66 + 66, column * 100 : column * 100 + 100] = 255
+    frames = pd.DataFrame({"frame_id": range(n_frames), "region": regions})
+    rows = []
+    for i, region in enumerate(regions):
+        other = REGIONS[(REGIONS.index(region) + 1 + int(rng.integers(8))) % 9]
+        for text_region, label in ((region, 1), (other, -1)):
+            split = ("train", "validation", "test")[i % 3] if i >= 9 else "train"
+            rows.append(
+                {
+                    "frame_id": i,
+                    "text": LEXICON.phrase(text_region, "en"),
+                    "label": label,
+                    "split": split,
+                    "language": "en",
+                    "frame_region": region,
+                    "text_region": text_region,
+                }
+            )
+    return pd.DataFrame(rows), frames, images
+
+
+@pytest.fixture(scope="module")
+def encoder_params(default_params_document):
+    return parse_params(default_params_document).encoders
+
+
+@pytest.fixture(scope="module")
+def toy_training(encoder_params):
+    """Encoders trained to convergence on toy frames (region = a white block), and the data."""
+    pairs, frames, images = toy_pairs(27)
+    params = replace(encoder_params, epochs=100, learning_rate=3e-3, batch_size=16, patience=1000)
+    data = pair_data(pairs, frames, images, encoder_config(params))
+    model, summary = train(data, params, seed=0)
+    _, first_epoch = train(data, replace(params, epochs=1), seed=0)
+    return pairs, frames, images, model, summary, first_epoch
+
+
+def test_the_encoders_overfit_a_tiny_dataset(toy_training):
+    *_, summary, first_epoch = toy_training
+    assert summary["best_train_loss"] < first_epoch["best_train_loss"] / 5
+
+
+def test_training_is_deterministic_for_a_seed(encoder_params):
+    pairs, frames, images = toy_pairs()
+    params = replace(encoder_params, epochs=3, batch_size=8)
+    data = pair_data(pairs, frames, images, encoder_config(params))
+    first, _ = train(data, params, seed=3)
+    second, _ = train(data, params, seed=3)
+    other, _ = train(data, params, seed=4)
+    for (name, a), b, _ in zip(
+        first.state_dict().items(), second.state_dict().values(), other.state_dict().values(), strict=True
+    ):
+        assert torch.equal(a, b), name
+    assert any(
+        not torch.equal(a, c) for a, c in zip(first.state_dict().values(), other.state_dict().values(), strict=True)
+    )
+
+
+def test_best_threshold_separates_separable_scores():
+    scores = np.array([-0.9, -0.2, 0.1, 0.7, 0.95])
+    labels = np.array([-1, -1, -1, 1, 1])
+    threshold = best_threshold(scores, labels)
+    assert 0.1 < threshold < 0.7
+
+
+def test_metrics_of_a_converged_encoder_are_perfect(toy_training):
+    pairs, frames, images, model, *_ = toy_training
+    metrics = embedding_metrics(model, pairs, frames, images)
+    assert metrics["pair_accuracy"] == 1.0 and metrics["pair_roc_auc"] == 1.0
+    assert metrics["retrieval_top1"] == {"en": 1.0}
+    assert metrics["cross_language_agreement"] is None  # one language: nothing to agree with

@@ -39,4 +39,4 @@ encoders:
   batch_size: 64         # the paper's
   learning_rate: 1.0e-4  # the paper's (Adam)
   margin: 0.0            # CosineEmbeddingLoss margin
-  patience: 40           # epochs without a better validation loss before stopping
+  patience: 50           # epochs without a better validation loss before stopping

@@ -4,7 +4,7 @@ Both map their input to an ``embedding_dim``-dimensional vector (the paper: 10) 
 together so that a frame and the text naming its region have cosine similarity near 1 (paper
 section 4.1; ``pipeline.stages.train_encoders``).
 
-* :class:`ImageEncoder` downsamples inside the network (area pooling) before three strided
+* :class:`ImageEncoder` downsamples inside the network (area averaging) before three strided
   convolutions, so that it costs a fraction of a millisecond per frame on one CPU core: it runs on
   every RL step.
 * :class:`TextEncoder` reads Unicode code points of the normalized text (NFC, see
@@ -23,6 +23,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path as FilePath
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
@@ -41,13 +42,11 @@ class EncoderConfig:
     """Everything needed to rebuild the encoders (saved as ``config.json``)."""
 
     embedding_dim: int = 10
-    downsample: int = 4  # area pooling factor before the convolutions
+    downsample: int = 4  # area-averaging factor before the convolutions
     channels: tuple[int, ...] = (16, 32, 32)
     image_hidden: int = 64
     char_dim: int = 32
     text_hidden: int = 64
-    batch_norm: bool = True
-    coordinates: bool = False  # CoordConv: x and y input channels
     frame_shape: tuple[int, int, int] = FRAME_SHAPE
 
     @classmethod
@@ -89,61 +88,57 @@ class ImageEncoder(nn.Module):
     def __init__(self, config: EncoderConfig) -> None:
         super().__init__()
         height, width, colors = config.frame_shape
-        self.pool = nn.AvgPool2d(config.downsample)
-        pooled_h, pooled_w = height // config.downsample, width // config.downsample
-        ys, xs = torch.meshgrid(torch.linspace(-1, 1, pooled_h), torch.linspace(-1, 1, pooled_w), indexing="ij")
-        self.register_buffer("coordinates", torch.stack([xs, ys])[None], persistent=False)
+        self.downsample = config.downsample
         layers: list[nn.Module] = []
-        self.use_coordinates = config.coordinates
-        in_channels = colors + 2 if config.coordinates else colors
+        in_channels = colors
         for i, out_channels in enumerate(config.channels):
             kernel = 5 if i == 0 else 3
-            layers.append(nn.Conv2d(in_channels, out_channels, kernel, stride=2, padding=kernel // 2))
-            if config.batch_norm:
-                layers.append(nn.BatchNorm2d(out_channels))
-            layers.append(nn.ReLU())
+            layers += [nn.Conv2d(in_channels, out_channels, kernel, stride=2, padding=kernel // 2), nn.ReLU()]
             in_channels = out_channels
         self.features = nn.Sequential(*layers, nn.Flatten())
         with torch.no_grad():
-            blank = self.preprocess(torch.zeros(1, height, width, colors, dtype=torch.uint8))
-            flat = self.features(self._with_coordinates(blank)).shape[1]
+            flat = self.features(self.preprocess(torch.zeros(1, height, width, colors, dtype=torch.uint8))).shape[1]
         self.head = nn.Sequential(
             nn.Linear(flat, config.image_hidden), nn.ReLU(), nn.Linear(config.image_hidden, config.embedding_dim)
         )
 
-    def preprocess(self, frames: torch.Tensor) -> torch.Tensor:
-        """``uint8`` frames -> pooled float images in [0, 1], ``(batch, 3, h / d, w / d)``.
+    def preprocess(self, frames: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """``uint8`` frames -> downsampled float images in [0, 1], ``(batch, 3, h / d, w / d)``.
 
+        Area averaging with OpenCV, several times faster than torch's pooling on a single frame.
         Parameter-free, so training computes it once per frame (:meth:`from_preprocessed`).
         """
-        return self.pool(frames.permute(0, 3, 1, 2).float()).div_(255.0)
-
-    def _with_coordinates(self, images: torch.Tensor) -> torch.Tensor:
-        # CoordConv (Liu et al. 2018): x and y channels make "where is the lander" easy to learn.
-        if not self.use_coordinates:
-            return images
-        return torch.cat([images, self.coordinates.expand(len(images), -1, -1, -1)], dim=1)
+        frames = frames.numpy() if isinstance(frames, torch.Tensor) else frames
+        if self.downsample > 1:
+            height, width = frames.shape[1] // self.downsample, frames.shape[2] // self.downsample
+            frames = np.stack([cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA) for f in frames])
+        return torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
 
     def from_preprocessed(self, images: torch.Tensor) -> torch.Tensor:
-        return self.head(self.features(self._with_coordinates(images)))
+        return self.head(self.features(images))
 
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+    def forward(self, frames: torch.Tensor | np.ndarray) -> torch.Tensor:
         return self.from_preprocessed(self.preprocess(frames))
 
 
 class TextEncoder(nn.Module):
-    """Character indices -> embeddings ``(batch, embedding_dim)`` with a GRU."""
+    """Character indices -> embeddings ``(batch, embedding_dim)`` with a bidirectional GRU.
+
+    Bidirectional because a phrase is "<row> <column>": a forward GRU's last state remembers the
+    column word well and the row word poorly (a one-way encoder learned identical embeddings for
+    "top left" and "bottom left"); the backward pass ends on the row word.
+    """
 
     def __init__(self, config: EncoderConfig, vocabulary_size: int) -> None:
         super().__init__()
         self.embed = nn.Embedding(vocabulary_size, config.char_dim, padding_idx=PAD)
-        self.rnn = nn.GRU(config.char_dim, config.text_hidden, batch_first=True)
-        self.head = nn.Linear(config.text_hidden, config.embedding_dim)
+        self.rnn = nn.GRU(config.char_dim, config.text_hidden, batch_first=True, bidirectional=True)
+        self.head = nn.Linear(2 * config.text_hidden, config.embedding_dim)
 
     def forward(self, indices: torch.Tensor, lengths: torch.Tensor) -> torch.Tensor:
         packed = nn.utils.rnn.pack_padded_sequence(self.embed(indices), lengths, batch_first=True, enforce_sorted=False)
-        _, last = self.rnn(packed)
-        return self.head(last[-1])
+        _, last = self.rnn(packed)  # (2 directions, batch, hidden)
+        return self.head(torch.cat([last[0], last[1]], dim=1))
 
 
 class BimodalEncoder(nn.Module):
@@ -167,7 +162,7 @@ class BimodalEncoder(nn.Module):
     @torch.no_grad()
     def embed_frames(self, frames: np.ndarray) -> np.ndarray:
         """Image embeddings of ``uint8`` frames ``(batch, 200, 300, 3)`` as a float32 array."""
-        return self.image(torch.from_numpy(np.ascontiguousarray(frames))).numpy().astype(np.float32)
+        return self.image(np.ascontiguousarray(frames)).numpy().astype(np.float32)
 
     def save(self, folder: str | FilePath) -> None:
         folder = FilePath(folder)

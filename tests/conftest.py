@@ -11,6 +11,7 @@ TINY_OVERRIDES = {
     "collect": {"episodes": 26, "frames_per_region": 8},
     "pairs": {"per_language": 72},  # 8 frames per region and language: every frame is used
     "data_report": {"samples": 8},
+    "encoders": {"epochs": 2},
 }
 
 

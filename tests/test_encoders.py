@@ -140,9 +140,53 @@ def test_best_threshold_separates_separable_scores():
     assert 0.1 < threshold < 0.7
 
 
-def test_metrics_of_a_converged_encoder_are_perfect(toy_training):
-    pairs, frames, images, model, *_ = toy_training
-    metrics = embedding_metrics(model, pairs, frames, images)
+class OracleEncoder:
+    """Stands in for a trained encoder: one-hot embeddings of the region a frame or text names.
+
+    A frame's region index is written in its first pixel; ``merge`` maps regions onto others, to
+    make an encoder that confuses them.
+    """
+
+    def __init__(self, merge: dict[str, str] | None = None) -> None:
+        self.merge = merge or {}
+
+    def _one_hot(self, regions) -> np.ndarray:
+        return np.eye(9, dtype=np.float32)[[REGIONS.index(self.merge.get(r, r)) for r in regions]]
+
+    def embed_frames(self, frames: np.ndarray) -> np.ndarray:
+        return self._one_hot([REGIONS[int(v)] for v in frames[:, 0, 0, 0]])
+
+    def embed_texts(self, texts) -> np.ndarray:
+        return self._one_hot([LEXICON.waypoint(t).region for t in texts])
+
+
+def oracle_dataset():
+    pairs, frames, _ = toy_pairs(27)
+    rows = []
+    for language in ("en", "te"):  # the same pairs written in two languages
+        rows.append(pairs.assign(language=language, text=[LEXICON.phrase(r, language) for r in pairs.text_region]))
+    images = np.zeros((len(frames), 200, 300, 3), dtype=np.uint8)
+    images[:, 0, 0, 0] = [REGIONS.index(r) for r in frames.region]
+    return pd.concat(rows, ignore_index=True), frames, images
+
+
+def test_metrics_of_a_perfect_encoder_are_perfect():
+    pairs, frames, images = oracle_dataset()
+    metrics = embedding_metrics(OracleEncoder(), pairs, frames, images)
     assert metrics["pair_accuracy"] == 1.0 and metrics["pair_roc_auc"] == 1.0
-    assert metrics["retrieval_top1"] == {"en": 1.0}
-    assert metrics["cross_language_agreement"] is None  # one language: nothing to agree with
+    assert metrics["retrieval_top1"] == {"en": 1.0, "te": 1.0}
+    assert metrics["cross_language_agreement"] == 1.0
+
+
+def test_metrics_see_an_encoder_that_confuses_top_and_bottom():
+    pairs, frames, images = oracle_dataset()
+    confused = OracleEncoder({"bottom left": "top left", "bottom center": "top center", "bottom right": "top right"})
+    metrics = embedding_metrics(confused, pairs, frames, images)
+    # Ties go to the first region listed (top), so bottom frames are retrieved wrong: 2 rows of 3 right.
+    assert metrics["retrieval_top1"]["en"] == pytest.approx(2 / 3)
+    assert metrics["cross_language_agreement"] == pytest.approx(1 - 3 / 9)
+
+
+def test_cross_language_agreement_is_undefined_for_one_language(toy_training):
+    pairs, frames, images, model, *_ = toy_training
+    assert embedding_metrics(model, pairs, frames, images)["cross_language_agreement"] is None

@@ -4,6 +4,7 @@ This is the guard that ``dvc.yaml`` is wired right: every stage runs, writes wha
 a second run does nothing, and a param change reruns only the stages that read it.
 """
 
+import json
 import os
 import shutil
 import subprocess
@@ -15,7 +16,18 @@ import pytest
 import yaml
 from conftest import ROOT, with_overrides
 
-STAGES = ("collect", "pairs", "data_report")
+STAGES = ("collect", "pairs", "data_report", "train_encoders", "embedding_report")
+EMBEDDING_REPORT_FILES = (
+    "metrics.json",
+    "README.md",
+    "text_umap.png",
+    "text_umap.csv",
+    "image_umap.png",
+    "image_umap.csv",
+    "table2.md",
+    "text_similarity.png",
+    "text_similarity.csv",
+)
 
 
 def run(args: list[str], cwd: Path) -> str:
@@ -70,6 +82,23 @@ def test_dvc_repro_runs_every_stage_and_writes_its_outputs(project, tiny_params_
     assert len(pairs) == 4 * tiny_params_document["pairs"]["per_language"]
     for name in ("pairs.png", "counts.md", "counts.csv"):
         assert (project / "reports/data" / name).stat().st_size > 0
+    for name in ("weights.pt", "vocabulary.json", "config.json"):
+        assert (project / "models/encoders" / name).is_file()
+
+
+def test_embedding_report_writes_every_file_it_declares(project):
+    for name in EMBEDDING_REPORT_FILES:
+        assert (project / "reports/embeddings" / name).stat().st_size > 0, name
+    metrics = json.loads((project / "reports/embeddings/metrics.json").read_text())
+    assert set(metrics["retrieval_top1"]) == {"en", "te", "ta", "ml"}
+    assert 0.0 <= metrics["cross_language_agreement"] <= 1.0
+
+
+def test_metrics_and_plots_are_wired(project):
+    shown = dvc("metrics", "show", cwd=project)
+    assert "pair_accuracy" in shown and "best_validation_loss" in shown
+    plots = dvc("plots", "show", "--json", cwd=project)
+    assert "loss.tsv" in plots
 
 
 def test_second_repro_does_nothing(project):

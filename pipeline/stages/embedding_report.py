@@ -109,7 +109,13 @@ def embedding_metrics(model: BimodalEncoder, pairs: pd.DataFrame, frames: pd.Dat
 def umap_2d(vectors: np.ndarray, seed: int, neighbours: int) -> np.ndarray:
     import umap  # slow to import (numba): only here
 
-    reducer = umap.UMAP(n_neighbors=min(neighbours, len(vectors) - 1), min_dist=0.3, random_state=seed, n_jobs=1)
+    reducer = umap.UMAP(
+        n_neighbors=min(neighbours, len(vectors) - 1),
+        min_dist=0.3,
+        random_state=seed,  # with it, UMAP runs single-threaded and is reproducible
+        n_jobs=1,
+        compatibility_layout=True,
+    )
     return reducer.fit_transform(vectors)
 
 
@@ -122,7 +128,10 @@ def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
                 part.umap_x, part.umap_y, marker=marker, color=COLORS[k], s=70, edgecolor="black", linewidth=0.5
             )
     handles = [plt.Line2D([], [], color=COLORS[k], marker="o", linestyle="", label=r) for k, r in enumerate(REGIONS)]
-    handles += [plt.Line2D([], [], color="grey", marker=m, linestyle="", label=lang) for lang, m in MARKERS.items()]
+    handles += [
+        plt.Line2D([], [], color="black", markerfacecolor="none", marker=m, linestyle="", label=lang)
+        for lang, m in MARKERS.items()
+    ]
     axes.legend(handles=handles, fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
     axes.set_title("UMAP of region text embeddings (colour: region, marker: language)")
     figure.tight_layout()

@@ -44,7 +44,7 @@ def pair_data(pairs: pd.DataFrame, frames: pd.DataFrame, images: np.ndarray, con
     texts = sorted(pairs.text.unique())
     row_of_text = {text: row for row, text in enumerate(texts)}
     with torch.no_grad():
-        preprocessed = ImageEncoder(config).preprocess(torch.from_numpy(images))
+        preprocessed = ImageEncoder(config).preprocess(images)
     data = PairData(preprocessed, texts, {}, {}, {})
     for split, group in pairs.groupby("split"):
         data.frame_index[split] = torch.tensor(group.frame_id.map(row_of_frame).to_numpy())
@@ -69,17 +69,15 @@ def evaluate_loss(model: BimodalEncoder, data: PairData, split: str, loss_fn, ba
     return total / count
 
 
-def encoder_config(params: EncodersParams, **overrides) -> EncoderConfig:
-    return EncoderConfig(embedding_dim=params.embedding_dim, downsample=params.downsample, **overrides)
+def encoder_config(params: EncodersParams) -> EncoderConfig:
+    return EncoderConfig(embedding_dim=params.embedding_dim, downsample=params.downsample)
 
 
-def train(
-    data: PairData, params: EncodersParams, seed: int, live: Live | None = None, **config_overrides
-) -> tuple[BimodalEncoder, dict]:
+def train(data: PairData, params: EncodersParams, seed: int, live: Live | None = None) -> tuple[BimodalEncoder, dict]:
     """Train the encoders; return the best model (lowest validation loss) and a summary."""
     torch.manual_seed(seed)
     generator = torch.Generator().manual_seed(seed)
-    model = BimodalEncoder(encoder_config(params, **config_overrides), CharVocabulary.from_texts(data.texts))
+    model = BimodalEncoder(encoder_config(params), CharVocabulary.from_texts(data.texts))
     optimizer = torch.optim.Adam(model.parameters(), lr=params.learning_rate)
     loss_fn = torch.nn.CosineEmbeddingLoss(margin=params.margin)
     best = {"epoch": -1, "validation_loss": float("inf")}

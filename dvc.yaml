@@ -111,9 +111,46 @@ stages:
       - reports/embeddings:
           cache: false
 
+  train_agent:
+    matrix:
+      curriculum: [telugu, multi]
+    cmd: python -m pipeline.stages.train_agent ${item.curriculum}
+    deps:
+      - pipeline/stages/train_agent.py
+      - pipeline/stages/paths.py
+      - pipeline/agents.py
+      - pipeline/guidance.py
+      - pipeline/episodes.py
+      - pipeline/encoders.py
+      - pipeline/env.py
+      - pipeline/reward.py
+      - pipeline/render.py
+      - pipeline/regions.py
+      - pipeline/lexicon.py
+      - pipeline/suites.py
+      - pipeline/params.py
+      - pipeline/data/lexicon.json
+      - pipeline/data/suites.json
+      - models/encoders
+    params:
+      - seed
+      - algo
+      - curricula.${item.curriculum}
+      - training
+      - encoders.embedding_dim
+      - sac
+      - ppo
+      - ddpg
+    outs:
+      - models/agents/${item.curriculum}
+      - reports/training/${item.curriculum}:
+          cache: false
+
 metrics:
   - reports/embeddings/metrics.json
   - reports/encoders/metrics.json
+  - reports/training/telugu/metrics.json
+  - reports/training/multi/metrics.json
 
 plots:
   - encoder loss (paper Figure 6):
@@ -124,3 +161,25 @@ plots:
         reports/encoders/plots/metrics/validation/loss.tsv: loss
       x_label: epoch
       y_label: cosine embedding loss
+  - training success rate (paper Figure 7, with success):
+      template: linear
+      x: step
+      y:
+        reports/training/telugu/plots/metrics/eval/success_rate.tsv: success_rate
+        reports/training/multi/plots/metrics/eval/success_rate.tsv: success_rate
+      x_label: env steps
+  - training reward (paper Figure 7):
+      template: linear
+      x: step
+      y:
+        reports/training/telugu/plots/metrics/eval/mean_reward.tsv: mean_reward
+        reports/training/multi/plots/metrics/eval/mean_reward.tsv: mean_reward
+      x_label: env steps
+      y_label: paper reward (evaluation)
+  - training episode length (paper Figure 7):
+      template: linear
+      x: step
+      y:
+        reports/training/telugu/plots/metrics/eval/mean_length.tsv: mean_length
+        reports/training/multi/plots/metrics/eval/mean_length.tsv: mean_length
+      x_label: env steps

@@ -40,3 +40,59 @@ encoders:
   learning_rate: 1.0e-4  # the paper's (Adam)
   margin: 0.0            # CosineEmbeddingLoss margin
   patience: 50           # epochs without a better validation loss before stopping
+
+# --- RL agents (stage train_agent, a matrix over the curricula) ---
+algo: sac                # sac, ppo or ddpg: `dvc exp run -S algo=ppo`
+
+curricula:               # the paper's two experiments
+  telugu: {languages: [te]}              # the 9 Telugu training paths
+  multi: {languages: [en, te, ta, ml]}   # the 36 paths in four languages
+
+training:
+  eval_every: 5000       # env steps between evaluations on the curriculum's paths
+  eval_episodes: 9       # deterministic episodes per evaluation, seeds disjoint from training
+  checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
+
+# Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
+# the Stable-Baselines3 class as keyword arguments). Steps are sized for the 2-core machine; the
+# paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
+sac:
+  steps: {telugu: 20000, multi: 20000}
+  n_envs: 1
+  net_arch: [400, 300]
+  hyperparameters:
+    learning_rate: 7.3e-4   # Zoo: linear schedule from 7.3e-4; constant here
+    buffer_size: 1000000
+    batch_size: 256
+    ent_coef: auto
+    gamma: 0.99
+    tau: 0.01
+    train_freq: 1
+    gradient_steps: 1
+    learning_starts: 10000
+
+ppo:
+  steps: {telugu: 100000, multi: 100000}
+  n_envs: 16
+  net_arch: [64, 64]
+  hyperparameters:
+    n_steps: 1024
+    batch_size: 64
+    gae_lambda: 0.98
+    gamma: 0.999
+    n_epochs: 4
+    ent_coef: 0.01
+
+ddpg:
+  steps: {telugu: 20000, multi: 20000}
+  n_envs: 1
+  net_arch: [400, 300]
+  action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
+  hyperparameters:
+    learning_rate: 1.0e-3
+    buffer_size: 200000
+    batch_size: 256
+    gamma: 0.98
+    train_freq: 1
+    gradient_steps: 1
+    learning_starts: 10000

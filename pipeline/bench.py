@@ -171,3 +171,105 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
             f"| character GRU, 1 phrase | {text * 1e3:.3f} | {text * 1e3:.3f} |",
         ]
     )
+
+
+def _encoder_dir(folder: str) -> str:
+    """``folder`` if it holds trained encoders, else a temporary untrained set (same cost per step)."""
+    import tempfile
+    from pathlib import Path
+
+    import torch
+
+    from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
+    from pipeline.lexicon import default_lexicon
+    from pipeline.regions import REGIONS
+
+    if (Path(folder) / "weights.pt").exists():
+        return folder
+    lexicon = default_lexicon()
+    texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+    torch.manual_seed(0)
+    scratch = tempfile.mkdtemp(prefix="bench-encoders-")
+    BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).save(scratch)
+    return scratch
+
+
+def _vec_stepper(venv, seed: int) -> Callable[[int], float]:
+    rng = np.random.default_rng(seed)
+
+    def run(n: int) -> float:
+        venv.reset()
+        start = time.perf_counter()
+        for _ in range(n):
+            venv.step(rng.uniform(-1, 1, size=(venv.num_envs, 2)).astype(np.float32))
+        return n * venv.num_envs / (time.perf_counter() - start)
+
+    return run
+
+
+def _sac_rate(env, steps: int, seed: int) -> float:
+    """Env steps/s of SB3's default SAC (MlpPolicy) once learning has started."""
+    from stable_baselines3 import SAC
+
+    warmup = 200
+    model = SAC("MlpPolicy", env, learning_starts=warmup, seed=seed, verbose=0)
+    model.learn(warmup + 50)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
+
+
+def bench_agents(steps: int = 2000, sac_steps: int = 600, n_envs: int = 8, encoders: str = "models/encoders") -> str:
+    """Guided observations (frame + CNN + text) and SAC training, beside the plain lander."""
+    import torch
+
+    from pipeline.agents import make_training_env
+    from pipeline.guidance import Guidance, GuidedObservation
+
+    guidance = Guidance(_encoder_dir(encoders))
+    guided = GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
+    variants = {
+        "LunarLanderContinuous-v3 (plain)": _stepper("LunarLanderContinuous-v3", None, 0),
+        "guided + embeddings, 1 env": _stepper_on(guided, 0),
+        f"guided + embeddings, {n_envs} envs (batched CNN)": _vec_stepper(
+            make_training_env(["en", "te", "ta", "ml"], n_envs, guidance, 0), 0
+        ),
+    }
+    rates = measure(variants, steps, rounds=3)
+    plain = next(iter(rates.values()))
+    sac_plain = _sac_rate(gym.make("LunarLanderContinuous-v3"), sac_steps, 0)
+    sac_guided = _sac_rate(guided, sac_steps, 0)
+    lines = [
+        f"Machine: {machine_description()}; torch {torch.__version__} with {torch.get_num_threads()} threads; "
+        f"{steps} random-action steps per round (3 rounds, median), SAC: {sac_steps} steps after learning starts.",
+        "",
+        "| variant | env steps/s | ratio to plain |",
+        "|---|---:|---:|",
+    ]
+    lines += [f"| {name} | {rate:,.0f} | {rate / plain:.2f} |" for name, rate in rates.items()]
+    lines += [
+        "",
+        "| SB3 SAC, default settings | env steps/s | ratio |",
+        "|---|---:|---:|",
+        f"| on LunarLanderContinuous-v3 | {sac_plain:,.1f} | 1.00 |",
+        f"| on guided observations (frame + CNN every step) | {sac_guided:,.1f} | {sac_guided / sac_plain:.2f} |",
+    ]
+    return "\n".join(lines)
+
+
+def _stepper_on(env: gym.Env, seed: int) -> Callable[[int], float]:
+    """Like :func:`_stepper`, for an env already made (wrapped)."""
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(100_000, 2)).astype(np.float32)
+
+    def run(n: int) -> float:
+        episode = seed
+        env.reset(seed=episode)
+        start = time.perf_counter()
+        for action in actions[:n]:
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                episode += 1
+                env.reset(seed=episode)
+        return n / (time.perf_counter() - start)
+
+    return run

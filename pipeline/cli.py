@@ -9,12 +9,14 @@ from pipeline.lexicon import InstructionError
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from pipeline.bench import bench_encoders, bench_env
+    from pipeline.bench import bench_agents, bench_encoders, bench_env
 
     if args.what == "env":
         print(bench_env(steps=args.steps, rounds=args.rounds, seed=args.seed))
-    else:
+    elif args.what == "encoders":
         print(bench_encoders(seed=args.seed))
+    else:
+        print(bench_agents(steps=args.steps))
     return 0
 
 
@@ -32,8 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     bench = commands.add_parser("bench", help="measure steps/s side by side (see pipeline/bench.py)")
     bench.add_argument(
         "what",
-        choices=["env", "encoders"],
-        help="env: plain vs guided env, frames vs Gymnasium's render; encoders: CNN and GRU latency",
+        choices=["env", "encoders", "agents"],
+        help="env: plain vs guided env, frames vs Gymnasium's render; encoders: CNN and GRU latency; "
+        "agents: guided observations and SAC training vs the plain lander",
     )
     bench.add_argument("--steps", type=int, default=3000, help="steps per round (default 3000)")
     bench.add_argument("--rounds", type=int, default=5, help="interleaved rounds (default 5)")

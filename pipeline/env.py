@@ -168,10 +168,7 @@ class GuidedLunarLander(LunarLander):
         x = sx * WORLD_W / 2 + WORLD_W / 2
         y = sy * WORLD_H / 2 + LANDED_Y
         contact = (left > 0.5, right > 0.5)
-        on_pad = (False, False)
-        if left or right:
-            x1, x2 = self.helipad_x1, self.helipad_x2
-            on_pad = tuple(c and x1 <= leg.position[0] <= x2 for c, leg in zip(contact, self.legs, strict=True))
+        on_pad = self.legs_on_pad() if left or right else (False, False)
         return LanderState(
             x=x,
             y=y,
@@ -182,6 +179,11 @@ class GuidedLunarLander(LunarLander):
             out_of_screen=abs(sx) >= 1.0 or y > WORLD_H + TOP_MARGIN,
             asleep=not self.lander.awake,
         )
+
+    def legs_on_pad(self) -> tuple[bool, bool]:
+        """Whether each leg touches the ground between the pad's flags."""
+        x1, x2 = self.helipad_x1, self.helipad_x2
+        return tuple(leg.ground_contact and x1 <= leg.position[0] <= x2 for leg in self.legs)
 
     def _info(self, state: LanderState, terms: dict, success: bool) -> dict:
         progress = self.reward_fn.progress

@@ -52,7 +52,7 @@ def run_episode(
         observation, reward, terminated, truncated, info = env.step(policy(observation))
         total += float(reward)
         steps += 1
-        landed = landed or all(lander.lander_state(observation).legs_on_pad)
+        landed = landed or all(lander.legs_on_pad())
         if record_trajectory:
             trajectory.append((float(lander.lander.position[0]), float(lander.lander.position[1])))
         if terminated or truncated:

@@ -70,6 +70,32 @@ class EncodersParams:
     """Stop after this many epochs without a better validation loss."""
 
 
+ALGOS = ("sac", "ppo", "ddpg")
+
+
+@dataclass(frozen=True)
+class AlgoParams:
+    """One algorithm's section (``sac``, ``ppo``, ``ddpg``)."""
+
+    steps: dict[str, int]
+    """Env steps per curriculum."""
+    n_envs: int
+    net_arch: tuple[int, ...]
+    hyperparameters: dict[str, Any]
+    """Keyword arguments of the Stable-Baselines3 class, as given."""
+    action_noise_sigma: float | None = None
+    """Ornstein-Uhlenbeck action noise (DDPG, as in the paper); None: the algorithm's default."""
+
+
+@dataclass(frozen=True)
+class TrainingParams:
+    eval_every: int
+    """Env steps between evaluations on the curriculum's paths."""
+    eval_episodes: int
+    checkpoint_every: int
+    """Env steps between checkpoints (model and replay buffer) that an interrupted run resumes from."""
+
+
 @dataclass(frozen=True)
 class Params:
     seed: int
@@ -77,6 +103,11 @@ class Params:
     pairs: PairsParams
     data_report: DataReportParams
     encoders: EncodersParams
+    algo: str
+    curricula: dict[str, tuple[str, ...]]
+    """Curriculum name -> the languages its training paths are written in."""
+    algos: dict[str, AlgoParams]
+    training: TrainingParams
 
 
 class _Section:
@@ -151,6 +182,25 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     if not math.isclose(sum(shares.values()), 1.0, abs_tol=1e-9) or min(shares.values()) <= 0:
         raise ParamsError(f"{PARAMS_FILE}: 'pairs.split' shares must be positive and sum to 1, not {shares}")
 
+    algo = document.get("algo")
+    if algo not in ALGOS:
+        raise ParamsError(f"{PARAMS_FILE}: 'algo' is {algo!r}; valid algorithms: {', '.join(ALGOS)}")
+    curricula_section = document.get("curricula")
+    if not isinstance(curricula_section, Mapping) or not curricula_section:
+        raise ParamsError(f"{PARAMS_FILE}: 'curricula' must map curriculum names to {{languages: [...]}}")
+    curricula = {}
+    for name in curricula_section:
+        languages_of = _Section(curricula_section, str(name), ("languages",)).strings("languages")
+        unknown = [code for code in languages_of if code not in lexicon.languages]
+        if unknown:
+            raise ParamsError(
+                f"{PARAMS_FILE}: 'curricula.{name}.languages' has unknown {unknown}; "
+                f"valid languages: {', '.join(lexicon.languages)}"
+            )
+        curricula[str(name)] = languages_of
+    algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
+    training = _Section(document, "training", ("eval_every", "eval_episodes", "checkpoint_every"))
+
     report = _Section(document, "data_report", ("samples",))
     encoders = _Section(
         document,
@@ -181,6 +231,35 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             margin=margin,
             patience=encoders.integer("patience", 1),
         ),
+        algo=algo,
+        curricula=curricula,
+        algos=algos,
+        training=TrainingParams(
+            eval_every=training.integer("eval_every", 1),
+            eval_episodes=training.integer("eval_episodes", 1),
+            checkpoint_every=training.integer("checkpoint_every", 1),
+        ),
+    )
+
+
+def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
+    keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma")
+    section = _Section(document, name, keys)
+    steps = _Section({f"{name}.steps": section.get("steps")}, f"{name}.steps", curricula)
+    hyperparameters = section.get("hyperparameters")
+    if not isinstance(hyperparameters, Mapping):
+        raise ParamsError(f"{PARAMS_FILE}: '{name}.hyperparameters' must be a mapping of keyword arguments")
+    # Their names are checked against the Stable-Baselines3 class by pipeline.agents (it imports SB3).
+    net_arch = section.get("net_arch")
+    if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
+        raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
+    sigma = section.values.get("action_noise_sigma")
+    return AlgoParams(
+        steps={c: steps.integer(c, 1) for c in curricula},
+        n_envs=section.integer("n_envs", 1),
+        net_arch=tuple(net_arch),
+        hyperparameters=dict(hyperparameters),
+        action_noise_sigma=None if sigma is None else section.number("action_noise_sigma"),
     )
 
 

@@ -30,6 +30,22 @@ def default_params_document() -> dict:
     return yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
 
 
+def tiny_document(document: dict) -> dict:
+    """The default params shrunk to seconds per stage (agents: a few hundred steps)."""
+    tiny = with_overrides(document, TINY_OVERRIDES)
+    tiny["training"] = {"eval_every": 100, "eval_episodes": 1, "checkpoint_every": 100}
+    for algo in ("sac", "ppo", "ddpg"):
+        section = copy.deepcopy(document[algo])
+        section["steps"] = {name: 200 for name in document["curricula"]}
+        section["net_arch"] = [32, 32]
+        section["n_envs"] = min(section["n_envs"], 2)
+        for key, value in {"learning_starts": 50, "buffer_size": 1000, "n_steps": 64, "batch_size": 32}.items():
+            if key in section["hyperparameters"]:
+                section["hyperparameters"][key] = value
+        tiny[algo] = section
+    return tiny
+
+
 @pytest.fixture(scope="session")
 def tiny_params_document(default_params_document) -> dict:
-    return with_overrides(default_params_document, TINY_OVERRIDES)
+    return tiny_document(default_params_document)

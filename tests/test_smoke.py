@@ -16,7 +16,15 @@ import pytest
 import yaml
 from conftest import ROOT, with_overrides
 
-STAGES = ("collect", "pairs", "data_report", "train_encoders", "embedding_report")
+STAGES = (
+    "collect",
+    "pairs",
+    "data_report",
+    "train_encoders",
+    "embedding_report",
+    "train_agent@telugu",
+    "train_agent@multi",
+)
 EMBEDDING_REPORT_FILES = (
     "metrics.json",
     "README.md",
@@ -92,6 +100,16 @@ def test_embedding_report_writes_every_file_it_declares(project):
     metrics = json.loads((project / "reports/embeddings/metrics.json").read_text())
     assert set(metrics["retrieval_top1"]) == {"en", "te", "ta", "ml"}
     assert 0.0 <= metrics["cross_language_agreement"] <= 1.0
+
+
+@pytest.mark.parametrize("curriculum", ["telugu", "multi"])
+def test_tiny_agents_are_trained_for_both_curricula(project, curriculum):
+    record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
+    assert record["algo"] == "sac" and record["curriculum"] == curriculum
+    assert record["steps"] >= 200 and len(record["encoder_checksum"]) == 64
+    assert (project / "models/agents" / curriculum / "model.zip").is_file()
+    assert (project / "reports/training" / curriculum / "plots/metrics/eval/success_rate.tsv").is_file()
+    assert not (project / "models/checkpoints" / curriculum).exists()  # a finished run clears it
 
 
 def test_metrics_and_plots_are_wired(project):

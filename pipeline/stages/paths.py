@@ -11,3 +11,11 @@ DATA_REPORT = Path("reports/data")  # stage data_report
 ENCODERS = Path("models/encoders")  # stage train_encoders
 ENCODERS_REPORT = Path("reports/encoders")  # its training curves (dvclive)
 EMBEDDINGS_REPORT = Path("reports/embeddings")  # stage embedding_report
+AGENTS = Path("models/agents")  # stage train_agent: one folder per curriculum
+TRAINING_REPORT = Path("reports/training")  # its curves, one folder per curriculum
+CHECKPOINTS = Path("models/checkpoints")  # resumable checkpoints (git-ignored, not a DVC output)
+
+
+def agent_dirs(curriculum: str) -> tuple[Path, Path, Path]:
+    """(model folder, training report folder, checkpoint folder) of a curriculum."""
+    return AGENTS / curriculum, TRAINING_REPORT / curriculum, CHECKPOINTS / curriculum

@@ -1,0 +1,192 @@
+"""Algorithm name + params -> Stable-Baselines3 model on guided observations, and its callbacks."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import shutil
+from collections.abc import Sequence
+from pathlib import Path as FilePath
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import DDPG, PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
+from pipeline.episodes import run_episode
+from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
+from pipeline.params import ALGOS, PARAMS_FILE, AlgoParams, ParamsError
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
+assert tuple(ALGORITHMS) == ALGOS
+# Set by this module, not by params: the rest of a class's keyword arguments may be given.
+RESERVED_HYPERPARAMETERS = {"policy", "env", "seed", "policy_kwargs", "action_noise", "verbose", "_init_setup_model"}
+EVAL_SEED_OFFSET = 10_000_000  # evaluation episodes use seeds from here: disjoint from training's
+
+
+def algorithm(name: str) -> type[BaseAlgorithm]:
+    if name not in ALGORITHMS:
+        raise ParamsError(f"{PARAMS_FILE}: 'algo' is {name!r}; valid algorithms: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+def check_hyperparameters(name: str, settings: AlgoParams) -> None:
+    """Every hyperparameter must be a keyword argument of the SB3 class (and not one set here)."""
+    allowed = set(inspect.signature(algorithm(name).__init__).parameters) - {"self", *RESERVED_HYPERPARAMETERS}
+    unknown = sorted(set(settings.hyperparameters) - allowed)
+    if unknown:
+        raise ParamsError(
+            f"{PARAMS_FILE}: '{name}.hyperparameters' has unknown {unknown}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def make_guided_env(languages: Sequence[str], guidance: Guidance) -> gym.Env:
+    """One guided env (28-dim observations) on the training paths in ``languages``."""
+    env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
+    return GuidedObservation(Monitor(env, info_keywords=("is_success",)), guidance)
+
+
+def make_training_env(languages: Sequence[str], n_envs: int, guidance: Guidance, seed: int) -> GuidanceVecEnv:
+    """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
+
+    def make() -> gym.Env:
+        env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
+        return FrameObservation(Monitor(env, info_keywords=("is_success",)), guidance.phrase_index)
+
+    venv = DummyVecEnv([make] * n_envs)
+    venv.seed(seed)
+    return GuidanceVecEnv(venv, guidance)
+
+
+def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm:
+    """A new SB3 model of algorithm ``name`` with the params' settings."""
+    check_hyperparameters(name, settings)
+    extra = {}
+    if settings.action_noise_sigma is not None:
+        actions = env.action_space.shape[0]
+        extra["action_noise"] = OrnsteinUhlenbeckActionNoise(
+            mean=np.zeros(actions), sigma=settings.action_noise_sigma * np.ones(actions)
+        )
+    return algorithm(name)(
+        "MlpPolicy",
+        env,
+        seed=seed,
+        policy_kwargs={"net_arch": list(settings.net_arch)},
+        verbose=0,
+        **extra,
+        **settings.hyperparameters,
+    )
+
+
+class GuidedEvalCallback(BaseCallback):
+    """Every ``eval_every`` env steps: deterministic episodes on the curriculum's paths, logged.
+
+    Logs, against env steps, the evaluation's mean reward (the paper's reward), success rate and
+    mean episode length, and the training episodes' mean reward and length (SB3's Monitor), to a
+    dvclive ``Live`` (DVC plots) and to ``self.history``.
+    """
+
+    def __init__(self, eval_env: gym.Env, eval_every: int, episodes: int, live=None) -> None:
+        super().__init__()
+        self.eval_env = eval_env
+        self.eval_every = eval_every
+        self.episodes = episodes
+        self.live = live
+        self.history: list[dict] = []
+        self._next = eval_every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self._next += self.eval_every
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> dict:
+        paths = self.eval_env.unwrapped.paths
+        results = [
+            run_episode(
+                self.eval_env,
+                lambda obs: self.model.predict(obs, deterministic=True)[0],
+                seed=EVAL_SEED_OFFSET + self.num_timesteps + k,
+                instruction=paths[k % len(paths)],
+            )
+            for k in range(self.episodes)
+        ]
+        row = {
+            "step": self.num_timesteps,
+            "eval/mean_reward": float(np.mean([r.reward for r in results])),
+            "eval/success_rate": float(np.mean([r.success for r in results])),
+            "eval/completion": float(np.mean([r.completion for r in results])),
+            "eval/mean_length": float(np.mean([r.steps for r in results])),
+        }
+        buffer = self.model.ep_info_buffer
+        if buffer:
+            row["train/mean_reward"] = float(np.mean([e["r"] for e in buffer]))
+            row["train/mean_length"] = float(np.mean([e["l"] for e in buffer]))
+        self.history.append(row)
+        if self.live is not None:
+            self.live.step = self.num_timesteps
+            for key, value in row.items():
+                if key != "step":
+                    self.live.log_metric(key, value)
+            self.live.next_step()
+        return row
+
+
+class Checkpoint(BaseCallback):
+    """Saves the model (and the replay buffer of off-policy algorithms) every ``every`` env steps.
+
+    One checkpoint is kept, overwritten each time, with a record of the run it belongs to, so that
+    an interrupted stage resumes (:func:`resume`) and a finished one removes it (:meth:`clear`).
+    """
+
+    MODEL, BUFFER, RECORD = "checkpoint.zip", "replay_buffer.pkl", "checkpoint.json"
+
+    def __init__(self, folder: FilePath, every: int, run: dict) -> None:
+        super().__init__()
+        self.folder, self.every, self.run = FilePath(folder), every, run
+        self._next = every
+
+    def _on_training_start(self) -> None:
+        self._next = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        # At a rollout's end the replay buffer holds every transition so far (in _on_step it lacks
+        # the current one), so a resumed run continues exactly.
+        if self.num_timesteps >= self._next:
+            self._next = (self.num_timesteps // self.every + 1) * self.every
+            self.save()
+
+    def save(self) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.model.save(self.folder / self.MODEL)
+        if hasattr(self.model, "save_replay_buffer"):
+            self.model.save_replay_buffer(self.folder / self.BUFFER)
+        record = {**self.run, "steps": int(self.num_timesteps)}
+        (self.folder / self.RECORD).write_text(json.dumps(record, indent=2) + "\n")
+
+    def clear(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def resume(folder: FilePath, run: dict, name: str, env) -> BaseAlgorithm | None:
+    """The checkpointed model in ``folder`` if it belongs to the same ``run`` (algo, settings, encoders)."""
+    folder = FilePath(folder)
+    record_file = folder / Checkpoint.RECORD
+    if not record_file.exists() or not (folder / Checkpoint.MODEL).exists():
+        return None
+    record = json.loads(record_file.read_text())
+    if {k: record.get(k) for k in run} != run:
+        return None
+    model = algorithm(name).load(folder / Checkpoint.MODEL, env=env)
+    if hasattr(model, "load_replay_buffer") and (folder / Checkpoint.BUFFER).exists():
+        model.load_replay_buffer(folder / Checkpoint.BUFFER)
+    return model

@@ -1,0 +1,162 @@
+"""Guided observations: lander sensors + image embedding of the frame + text embedding of the target.
+
+The agent of the paper sees, each step, the 8 lander sensors, the embedding of the current
+200 x 300 frame (CNN) and the embedding of the current target waypoint's text in the language it
+was written in (character GRU): ``8 + 10 + 10 = 28`` numbers. The encoders are frozen.
+
+Two wrappers share one :class:`Guidance`:
+
+* :class:`GuidedObservation` (``gymnasium.ObservationWrapper``) for one env: flying, evaluation;
+* :class:`GuidanceVecEnv` (SB3 ``VecEnvWrapper``) for training: the per-env
+  :class:`FrameObservation` wrapper hands over the raw frame and the target's phrase index, and
+  the frames of all envs are embedded in one batch.
+
+Text embeddings are computed once per phrase (every phrase of the lexicon, at start-up).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FilePath
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+
+from pipeline.encoders import BimodalEncoder
+from pipeline.lexicon import Lexicon, default_lexicon
+from pipeline.regions import REGIONS
+from pipeline.render import FRAME_SHAPE
+
+SENSORS = 8
+
+
+class EncoderMismatchError(ValueError):
+    """The encoders on disk are not the ones the agent was configured (or trained) with."""
+
+
+class Guidance:
+    """Frozen encoders plus a cache of every lexicon phrase's text embedding.
+
+    :param encoder_dir: a folder written by :meth:`BimodalEncoder.save` (``models/encoders``).
+    :param expected_embedding_dim: fail unless the encoders give this many dimensions.
+    :param expected_checksum: fail unless the encoder files have this checksum (an agent's record).
+    """
+
+    def __init__(
+        self,
+        encoder_dir: str | FilePath,
+        expected_embedding_dim: int | None = None,
+        expected_checksum: str | None = None,
+        lexicon: Lexicon | None = None,
+    ) -> None:
+        from pipeline.encoders import checksum
+
+        self.encoder_dir = FilePath(encoder_dir)
+        self.model = BimodalEncoder.load(self.encoder_dir)
+        self.checksum = checksum(self.encoder_dir)
+        dim = self.model.config.embedding_dim
+        if expected_embedding_dim is not None and dim != expected_embedding_dim:
+            raise EncoderMismatchError(
+                f"{self.encoder_dir} holds {dim}-dim encoders, but {expected_embedding_dim} dims were expected "
+                "(encoders.embedding_dim): rerun `dvc repro train_encoders`"
+            )
+        if expected_checksum is not None and self.checksum != expected_checksum:
+            raise EncoderMismatchError(
+                f"{self.encoder_dir} holds other encoders (checksum {self.checksum[:12]}) than the agent was "
+                f"trained with ({expected_checksum[:12]}): retrain the agent or restore those encoders"
+            )
+        self.embedding_dim = dim
+        lexicon = lexicon or default_lexicon()
+        self.phrases = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+        self.phrase_index = {phrase: i for i, phrase in enumerate(self.phrases)}
+        self.text_embeddings = self.model.embed_texts(self.phrases)
+        self.cache_misses = 0  # phrases embedded after start-up (none for lexicon phrases)
+
+    @property
+    def observation_size(self) -> int:
+        return SENSORS + 2 * self.embedding_dim
+
+    def observation_space(self) -> spaces.Box:
+        return spaces.Box(-np.inf, np.inf, shape=(self.observation_size,), dtype=np.float32)
+
+    def text_embedding(self, phrase: str) -> np.ndarray:
+        """The embedding of a (normalized) phrase: from the cache, or computed and cached."""
+        index = self.phrase_index.get(phrase)
+        if index is None:
+            self.cache_misses += 1
+            index = len(self.phrases)
+            self.phrases.append(phrase)
+            self.phrase_index[phrase] = index
+            self.text_embeddings = np.concatenate([self.text_embeddings, self.model.embed_texts([phrase])])
+        return self.text_embeddings[index]
+
+    def observe(self, sensors: np.ndarray, frames: np.ndarray, texts: np.ndarray) -> np.ndarray:
+        """Batched: ``(n, 8)`` sensors, ``(n, 200, 300, 3)`` frames, ``(n, d)`` text embeddings -> ``(n, 8 + 2d)``."""
+        return np.concatenate([np.asarray(sensors, dtype=np.float32), self.model.embed_frames(frames), texts], axis=1)
+
+
+def _target_phrase(env: gym.Env) -> str:
+    return env.unwrapped.progress.target.text
+
+
+class GuidedObservation(gym.ObservationWrapper):
+    """One ``GuidedLunarLander`` (made with ``render_mode="rgb_array"``) with 28-dim observations."""
+
+    def __init__(self, env: gym.Env, guidance: Guidance) -> None:
+        super().__init__(env)
+        if env.unwrapped.render_mode != "rgb_array":
+            raise ValueError('GuidedObservation needs the env made with render_mode="rgb_array"')
+        self.guidance = guidance
+        self.observation_space = guidance.observation_space()
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        text = self.guidance.text_embedding(_target_phrase(self.env))
+        frame = self.env.unwrapped.render()
+        return self.guidance.observe(observation[None], frame[None], text[None])[0]
+
+
+class FrameObservation(gym.ObservationWrapper):
+    """Per-env half of :class:`GuidanceVecEnv`: sensors, the raw frame and the target's phrase index."""
+
+    def __init__(self, env: gym.Env, phrase_index: dict[str, int]) -> None:
+        super().__init__(env)
+        if env.unwrapped.render_mode != "rgb_array":
+            raise ValueError('FrameObservation needs the env made with render_mode="rgb_array"')
+        self.phrase_index = phrase_index
+        self.observation_space = spaces.Dict(
+            {
+                "sensors": env.observation_space,
+                "frame": spaces.Box(0, 255, shape=FRAME_SHAPE, dtype=np.uint8),
+                "target": spaces.Discrete(len(phrase_index)),
+            }
+        )
+
+    def observation(self, observation: np.ndarray) -> dict:
+        phrase = _target_phrase(self.env)
+        if phrase not in self.phrase_index:
+            raise KeyError(f"target phrase {phrase!r} is not in the lexicon the guidance was built from")
+        return {"sensors": observation, "frame": self.env.unwrapped.render(), "target": self.phrase_index[phrase]}
+
+
+class GuidanceVecEnv(VecEnvWrapper):
+    """Turns a VecEnv of :class:`FrameObservation` envs into 28-dim guided observations, batched."""
+
+    def __init__(self, venv: VecEnv, guidance: Guidance) -> None:
+        super().__init__(venv, observation_space=guidance.observation_space())
+        self.guidance = guidance
+
+    def _observe(self, observation: dict) -> np.ndarray:
+        texts = self.guidance.text_embeddings[np.asarray(observation["target"], dtype=np.int64)]
+        return self.guidance.observe(observation["sensors"], observation["frame"], texts)
+
+    def reset(self) -> np.ndarray:
+        return self._observe(self.venv.reset())
+
+    def step_wait(self):
+        observation, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:  # the final observation of an episode, guided too
+            if "terminal_observation" in info:
+                terminal = {k: np.asarray(v)[None] for k, v in info["terminal_observation"].items()}
+                info["terminal_observation"] = self._observe(terminal)[0]
+        return self._observe(observation), rewards, dones, infos

@@ -1,0 +1,111 @@
+"""Stage ``train_agent`` (a DVC matrix over the curricula): train the ``algo`` agent on guided observations.
+
+``python -m pipeline.stages.train_agent <curriculum>``. Outputs:
+
+* ``models/agents/<curriculum>/``: ``model.zip`` (the final SB3 model) and ``agent.json`` (what
+  made it: algo, settings, encoder checksum, steps, wall time, machine);
+* ``reports/training/<curriculum>/``: dvclive evaluation and training curves against env steps
+  (reward, episode length, success rate: the paper's Figure 7, as DVC plots);
+* ``models/checkpoints/<curriculum>/`` (not a DVC output, git-ignored): a checkpoint with the replay
+  buffer every ``training.checkpoint_every`` steps; an interrupted run resumes from it instead of
+  starting over, a finished run removes it.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from dataclasses import asdict
+
+import torch
+from dvclive import Live
+from stable_baselines3.common.callbacks import CallbackList
+
+from pipeline.agents import (
+    Checkpoint,
+    GuidedEvalCallback,
+    check_hyperparameters,
+    make_guided_env,
+    make_model,
+    make_training_env,
+    resume,
+)
+from pipeline.bench import machine_description
+from pipeline.guidance import Guidance
+from pipeline.params import PARAMS_FILE, ParamsError, load_params
+from pipeline.stages import paths
+
+MODEL_FILE = "model.zip"
+RECORD_FILE = "agent.json"
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    params = load_params()
+    if len(argv) != 1 or argv[0] not in params.curricula:
+        raise ParamsError(f"usage: train_agent <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
+    curriculum = argv[0]
+    settings = params.algos[params.algo]
+    check_hyperparameters(params.algo, settings)
+    steps = settings.steps[curriculum]
+    languages = params.curricula[curriculum]
+    guidance = Guidance(paths.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
+
+    out, report, checkpoints = paths.agent_dirs(curriculum)
+    for folder in (out, report):
+        if folder.exists():
+            shutil.rmtree(folder)
+    out.mkdir(parents=True)
+
+    env = make_training_env(languages, settings.n_envs, guidance, params.seed)
+    run = {
+        "algo": params.algo,
+        "settings": json.loads(json.dumps(asdict(settings))),
+        "encoder_checksum": guidance.checksum,
+    }
+    model = resume(checkpoints, run, params.algo, env)
+    if model is not None:
+        print(f"train_agent: resuming {curriculum} from a checkpoint at {model.num_timesteps} steps")
+    else:
+        model = make_model(params.algo, settings, env, params.seed)
+    checkpoint = Checkpoint(checkpoints, params.training.checkpoint_every, run)
+
+    started = time.perf_counter()
+    done_before = model.num_timesteps
+    with Live(str(report), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+        evaluation = GuidedEvalCallback(
+            make_guided_env(languages, guidance), params.training.eval_every, params.training.eval_episodes, live
+        )
+        model.learn(
+            total_timesteps=max(steps - done_before, 0),
+            callback=CallbackList([evaluation, checkpoint]),
+            reset_num_timesteps=False,
+            progress_bar=True,
+        )
+        final = evaluation.evaluate()
+        live.summary.update({k: v for k, v in final.items() if k != "step"})
+    wall = time.perf_counter() - started
+    model.save(out / MODEL_FILE)
+    checkpoint.clear()
+    record = dict(run)
+    record.update(
+        {
+            "curriculum": curriculum,
+            "languages": list(languages),
+            "steps": int(model.num_timesteps),
+            "resumed_from_step": int(done_before),
+            "wall_time_s": round(wall, 1),
+            "env_steps_per_s": round((model.num_timesteps - done_before) / wall, 1) if wall else None,
+            "machine": machine_description(),
+            "torch_threads": torch.get_num_threads(),
+            "final_evaluation": final,
+        }
+    )
+    (out / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    print(f"train_agent: {params.algo} on {curriculum}, {model.num_timesteps} steps in {wall:.0f} s: {final}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,164 @@
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import pipeline  # noqa: F401
+from pipeline.agents import (
+    ALGORITHMS,
+    Checkpoint,
+    GuidedEvalCallback,
+    algorithm,
+    make_guided_env,
+    make_model,
+    make_training_env,
+    resume,
+)
+from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
+from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
+from pipeline.lexicon import default_lexicon
+from pipeline.params import ParamsError, parse_params
+from pipeline.regions import REGIONS
+
+LEXICON = default_lexicon()
+
+
+@pytest.fixture(scope="module")
+def encoder_dir(tmp_path_factory):
+    """Untrained encoders saved as the train_encoders stage saves them (the wrappers don't care)."""
+    torch.manual_seed(0)
+    texts = [LEXICON.phrase(r, lang) for lang in LEXICON.languages for r in REGIONS]
+    folder = tmp_path_factory.mktemp("encoders")
+    BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).save(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def guidance(encoder_dir):
+    return Guidance(encoder_dir, expected_embedding_dim=10)
+
+
+@pytest.fixture(scope="module")
+def params(default_params_document):
+    return parse_params(default_params_document)
+
+
+def quick(settings, **hyperparameters):
+    """Settings for a few hundred steps: learning starts at once, small buffers and rollouts."""
+    changed = dict(settings.hyperparameters)
+    for key, value in {"learning_starts": 50, "buffer_size": 2000, "n_steps": 64, "batch_size": 32}.items():
+        if key in changed:
+            changed[key] = value
+    changed.update(hyperparameters)
+    return replace(settings, hyperparameters=changed, n_envs=min(settings.n_envs, 2), net_arch=(32, 32))
+
+
+def test_observation_layout_sensors_then_image_then_text(guidance):
+    env = GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
+    assert env.observation_space.shape == (28,)
+    obs, info = env.reset(seed=1, options={"instruction": "top center, మధ్య కుడి, bottom center"})
+    frame = env.unwrapped.render()
+    assert obs.dtype == np.float32
+    np.testing.assert_allclose(obs[8:18], guidance.model.embed_frames(frame[None])[0], atol=1e-6)
+    np.testing.assert_allclose(obs[18:], guidance.model.embed_texts(["మధ్య కుడి"])[0], atol=1e-6)
+    step_obs, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert step_obs.shape == (28,)
+
+
+def test_sensors_are_the_landers_own(guidance):
+    plain = gym.make("GuidedLunarLander-v0", render_mode="rgb_array")
+    guided = GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
+    raw, _ = plain.reset(seed=4)
+    obs, _ = guided.reset(seed=4)
+    np.testing.assert_array_equal(obs[:8], raw)
+
+
+def test_text_embeddings_are_computed_once_per_phrase(guidance):
+    env = GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
+    env.reset(seed=0, options={"instruction": "top center, மேல் வலது, നടുക്ക് വലത്, bottom center"})
+    for _ in range(20):
+        env.step(np.zeros(2, dtype=np.float32))
+    assert guidance.cache_misses == 0  # every lexicon phrase was embedded at start-up
+    first = guidance.text_embedding("a phrase not in the lexicon")
+    second = guidance.text_embedding("a phrase not in the lexicon")
+    assert guidance.cache_misses == 1
+    np.testing.assert_array_equal(first, second)
+
+
+def test_batched_image_embeddings_equal_one_by_one(guidance):
+    venv = make_training_env(["en", "te", "ta", "ml"], 3, guidance, seed=5)
+    obs = venv.reset()
+    frames = np.stack([env.unwrapped.render() for env in venv.venv.envs])
+    one_by_one = np.concatenate([guidance.model.embed_frames(f[None]) for f in frames])
+    assert obs.shape == (3, 28)
+    np.testing.assert_allclose(obs[:, 8:18], one_by_one, atol=1e-5)
+    texts = [guidance.text_embedding(env.unwrapped.progress.target.text) for env in venv.venv.envs]
+    np.testing.assert_allclose(obs[:, 18:], np.stack(texts), atol=1e-6)
+
+
+def test_the_wrappers_need_rgb_array_rendering(guidance):
+    with pytest.raises(ValueError, match="rgb_array"):
+        GuidedObservation(gym.make("GuidedLunarLander-v0"), guidance)
+
+
+def test_encoders_that_do_not_match_fail_clearly(encoder_dir):
+    with pytest.raises(EncoderMismatchError, match="10-dim encoders, but 12 dims were expected"):
+        Guidance(encoder_dir, expected_embedding_dim=12)
+    with pytest.raises(EncoderMismatchError, match="other encoders"):
+        Guidance(encoder_dir, expected_checksum="0" * 64)
+
+
+@pytest.mark.parametrize("name", ["sac", "ppo", "ddpg"])
+def test_each_algorithm_trains_saves_reloads_and_acts(name, params, guidance, tmp_path):
+    settings = quick(params.algos[name])
+    env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
+    model = make_model(name, settings, env, seed=0)
+    evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=128, episodes=1)
+    model.learn(256, callback=evaluation)
+    assert model.num_timesteps >= 256
+    assert evaluation.history and 0.0 <= evaluation.history[-1]["eval/success_rate"] <= 1.0
+    model.save(tmp_path / "model.zip")
+    loaded = ALGORITHMS[name].load(tmp_path / "model.zip")
+    obs = make_guided_env(["te"], guidance).reset(seed=0)[0]
+    action, _ = loaded.predict(obs, deterministic=True)
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+    np.testing.assert_allclose(action, model.predict(obs, deterministic=True)[0], atol=1e-6)
+
+
+def test_ddpg_uses_ornstein_uhlenbeck_noise(params, guidance):
+    model = make_model("ddpg", quick(params.algos["ddpg"]), make_training_env(["te"], 1, guidance, 0), seed=0)
+    assert type(model.action_noise).__name__ == "OrnsteinUhlenbeckActionNoise"
+
+
+def test_resuming_from_a_checkpoint_continues_the_step_count(params, guidance, tmp_path):
+    settings = quick(params.algos["sac"])
+    run = {"algo": "sac", "settings": {"steps": 1}, "encoder_checksum": guidance.checksum}
+    env = make_training_env(["te"], 1, guidance, seed=0)
+    model = make_model("sac", settings, env, seed=0)
+    checkpoint = Checkpoint(tmp_path, every=100, run=run)
+    model.learn(150, callback=checkpoint)
+    resumed = resume(tmp_path, run, "sac", env)
+    assert resumed is not None and resumed.num_timesteps == 100
+    assert resumed.replay_buffer.size() == 100
+    resumed.learn(100, reset_num_timesteps=False)
+    assert resumed.num_timesteps == 200
+    assert resume(tmp_path, {**run, "algo": "ddpg"}, "sac", env) is None  # another run's checkpoint
+    checkpoint.clear()
+    assert resume(tmp_path, run, "sac", env) is None
+
+
+def test_unknown_algo_lists_the_valid_ones(default_params_document):
+    with pytest.raises(ParamsError, match="valid algorithms: sac, ppo, ddpg"):
+        parse_params({**default_params_document, "algo": "a2c"})
+    with pytest.raises(ParamsError, match="valid algorithms: sac, ppo, ddpg"):
+        algorithm("td3")
+
+
+def test_unknown_hyperparameter_names_the_allowed_ones(params, guidance):
+    settings = replace(params.algos["sac"], hyperparameters={"learning_rat": 1e-3})
+    with pytest.raises(
+        ParamsError, match=r"'sac.hyperparameters' has unknown \['learning_rat'\]; allowed: .*learning_rate"
+    ):
+        make_model("sac", settings, make_training_env(["te"], 1, guidance, 0), seed=0)

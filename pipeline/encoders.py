@@ -154,12 +154,12 @@ class BimodalEncoder(nn.Module):
     def encode_texts(self, texts: Sequence[str]) -> torch.Tensor:
         return self.text(*self.vocabulary.encode(texts))
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def embed_texts(self, texts: Sequence[str]) -> np.ndarray:
         """Text embeddings as a float32 array (inference mode)."""
         return self.encode_texts(texts).numpy().astype(np.float32)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def embed_frames(self, frames: np.ndarray) -> np.ndarray:
         """Image embeddings of ``uint8`` frames ``(batch, 200, 300, 3)`` as a float32 array."""
         return self.image(np.ascontiguousarray(frames)).numpy().astype(np.float32)

@@ -58,6 +58,7 @@ class FrameRenderer:
         self.grid = grid
         self._background: np.ndarray | None = None
         self._terrain_key: tuple | None = None
+        self._polygons: dict[int, tuple] = {}  # id(body) -> (body, local polygons)
 
     def background(self, env: LunarLander) -> np.ndarray:
         """Sky and ground of the current episode (cached while the terrain stays)."""
@@ -71,7 +72,17 @@ class FrameRenderer:
             cv2.fillPoly(frame, [_to_pixels(np.array(ground))], GROUND, cv2.LINE_AA, SUBPIXEL_BITS)
             self._background = frame
             self._terrain_key = key
+            self._polygons.clear()  # a new episode has new bodies
         return self._background
+
+    def _local_polygons(self, body) -> list[np.ndarray]:
+        """A body's fixture polygons in its own frame (constant: read from Box2D once per body)."""
+        key = id(body)
+        cached = self._polygons.get(key)
+        if cached is None or cached[0] is not body:
+            cached = (body, [np.array(f.shape.vertices, dtype=np.float64) for f in body.fixtures])
+            self._polygons[key] = cached
+        return cached[1]
 
     @staticmethod
     def _draw_flags(frame: np.ndarray, env: LunarLander) -> None:
@@ -86,23 +97,20 @@ class FrameRenderer:
     def __call__(self, env: LunarLander) -> np.ndarray:
         """A new ``uint8`` array of shape :data:`FRAME_SHAPE` showing the env's current state."""
         frame = self.background(env).copy()
-        for particle in env.particles:
-            centre = _to_pixels(np.array([particle.position]))[0]
-            cv2.circle(
-                frame,
-                tuple(int(c) for c in centre),
-                PARTICLE_RADIUS,
-                particle_color(particle.ttl),
-                -1,
-                cv2.LINE_AA,
-                SUBPIXEL_BITS,
-            )
+        if env.particles:  # one conversion for all particles: each Box2D attribute read is slow
+            centres = _to_pixels(np.array([p.position for p in env.particles]))
+            for (x, y), particle in zip(centres.tolist(), env.particles, strict=True):
+                colour = particle_color(particle.ttl)
+                cv2.circle(frame, (x, y), PARTICLE_RADIUS, colour, -1, cv2.LINE_AA, SUBPIXEL_BITS)
         for body in env.drawlist:
-            transform = body.transform
-            for fixture in body.fixtures:
-                polygon = _to_pixels(np.array([transform * v for v in fixture.shape.vertices]))
-                cv2.fillPoly(frame, [polygon], body.color1, cv2.LINE_AA, SUBPIXEL_BITS)
-                cv2.polylines(frame, [polygon], True, body.color2, 1, cv2.LINE_AA, SUBPIXEL_BITS)
+            local = self._local_polygons(body)
+            (x, y), angle = body.position, body.angle
+            cos, sin = np.cos(angle), np.sin(angle)
+            rotation = np.array([[cos, sin], [-sin, cos]])
+            for polygon in local:
+                pixels = _to_pixels(polygon @ rotation + (x, y))
+                cv2.fillPoly(frame, [pixels], body.color1, cv2.LINE_AA, SUBPIXEL_BITS)
+                cv2.polylines(frame, [pixels], True, body.color2, 1, cv2.LINE_AA, SUBPIXEL_BITS)
         self._draw_flags(frame, env)  # Gymnasium draws them over everything but the grid
         if self.grid:
             for column in range(1, len(COLUMNS)):

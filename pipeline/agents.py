@@ -83,6 +83,11 @@ def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm
     )
 
 
+def next_multiple(steps: int, every: int) -> int:
+    """The first multiple of ``every`` after ``steps``: when a periodic callback fires next."""
+    return (steps // every + 1) * every
+
+
 class GuidedEvalCallback(BaseCallback):
     """Every ``eval_every`` env steps: deterministic episodes on the curriculum's paths, logged.
 
@@ -99,10 +104,17 @@ class GuidedEvalCallback(BaseCallback):
         self.live = live
         self.history: list[dict] = []
         self._next = eval_every
+        self._last = 0  # the run's final step, known when training starts
+
+    def _on_training_start(self) -> None:
+        self._next = next_multiple(self.num_timesteps, self.eval_every)  # also when resuming
+        self._last = self.locals["total_timesteps"]
 
     def _on_step(self) -> bool:
-        if self.num_timesteps >= self._next:
-            self._next += self.eval_every
+        # Not at the very last step: it comes before that step's update; evaluate the final model
+        # after learn() instead (train_agent does).
+        if self._next <= self.num_timesteps < self._last:
+            self._next = next_multiple(self.num_timesteps, self.eval_every)
             self.evaluate()
         return True
 
@@ -153,7 +165,7 @@ class Checkpoint(BaseCallback):
         self._next = every
 
     def _on_training_start(self) -> None:
-        self._next = (self.num_timesteps // self.every + 1) * self.every
+        self._next = next_multiple(self.num_timesteps, self.every)
 
     def _on_step(self) -> bool:
         return True
@@ -162,7 +174,7 @@ class Checkpoint(BaseCallback):
         # At a rollout's end the replay buffer holds every transition so far (in _on_step it lacks
         # the current one), so a resumed run continues exactly.
         if self.num_timesteps >= self._next:
-            self._next = (self.num_timesteps // self.every + 1) * self.every
+            self._next = next_multiple(self.num_timesteps, self.every)
             self.save()
 
     def save(self) -> None:

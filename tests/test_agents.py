@@ -142,8 +142,10 @@ def test_resuming_from_a_checkpoint_continues_the_step_count(params, guidance, t
     resumed = resume(tmp_path, run, "sac", env)
     assert resumed is not None and resumed.num_timesteps == 100
     assert resumed.replay_buffer.size() == 100
-    resumed.learn(100, reset_num_timesteps=False)
+    evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=64, episodes=1)
+    resumed.learn(100, callback=evaluation, reset_num_timesteps=False)
     assert resumed.num_timesteps == 200
+    assert [row["step"] for row in evaluation.history] == [128, 192]  # the schedule goes on
     assert resume(tmp_path, {**run, "algo": "ddpg"}, "sac", env) is None  # another run's checkpoint
     checkpoint.clear()
     assert resume(tmp_path, run, "sac", env) is None

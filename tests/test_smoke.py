@@ -139,3 +139,13 @@ def test_a_param_change_reruns_only_the_stages_that_read_it(project, tiny_params
         assert "Running stage 'collect'" not in dry and "Running stage 'pairs'" not in dry
     finally:
         (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
+
+
+def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project):
+    """Last in this module: the experiment leaves its results in the workspace."""
+    output = dvc("exp", "run", "-S", "algo=ppo", cwd=project)
+    assert "Running stage 'train_agent@telugu'" in output and "Running stage 'train_agent@multi'" in output
+    assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
+    for curriculum in ("telugu", "multi"):
+        record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
+        assert record["algo"] == "ppo"

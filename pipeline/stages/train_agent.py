@@ -84,8 +84,7 @@ def main(argv: list[str] | None = None) -> None:
             reset_num_timesteps=False,
             progress_bar=True,
         )
-        final = evaluation.evaluate()
-        live.summary.update({k: v for k, v in final.items() if k != "step"})
+        final = evaluation.evaluate()  # the saved model's; logged last, so dvclive's summary
     wall = time.perf_counter() - started
     model.save(out / MODEL_FILE)
     checkpoint.clear()

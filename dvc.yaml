@@ -120,6 +120,7 @@ stages:
       - pipeline/stages/paths.py
       - pipeline/agents.py
       - pipeline/guidance.py
+      - pipeline/machine.py
       - pipeline/episodes.py
       - pipeline/encoders.py
       - pipeline/env.py

@@ -6,8 +6,6 @@ report gives medians and ratios to the plain LunarLander measured in the same ro
 
 from __future__ import annotations
 
-import os
-import platform
 import time
 from collections.abc import Callable
 from statistics import median
@@ -18,16 +16,21 @@ import numpy as np
 from gymnasium.envs.box2d.lunar_lander import LunarLander
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
+from pipeline.machine import machine_description
 from pipeline.render import FRAME_H, FRAME_W
 
 
 def _stepper(env_id: str, frames: Callable[[gym.Env], object] | None, seed: int, **kwargs) -> Callable[[int], float]:
-    """A function that runs ``n`` random-action steps and returns steps/s.
+    """Steps/s of ``gym.make(env_id, **kwargs)`` under random actions (see :func:`_stepper_on`)."""
+    return _stepper_on(gym.make(env_id, **kwargs), seed, frames)
+
+
+def _stepper_on(env: gym.Env, seed: int, frames: Callable[[gym.Env], object] | None = None) -> Callable[[int], float]:
+    """A function that runs ``n`` random-action steps of ``env`` and returns steps/s.
 
     Every variant sees the same actions and the same episode seeds, so that the episodes (their
     lengths, contacts and resets, which dominate the cost) match as closely as the rules allow.
     """
-    env = gym.make(env_id, **kwargs)
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(100_000, 2)).astype(np.float32)
 
     def run(n: int) -> float:
@@ -91,17 +94,6 @@ def frame_rates(steps: int, seed: int = 0) -> dict[str, float]:
         if terminated or truncated:
             env.reset()
     return {"ours": steps / ours, "gymnasium": steps / theirs}
-
-
-def machine_description() -> str:
-    """CPU model and core count, for the header of every measured table."""
-    model = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            model = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{model}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}"
 
 
 def bench_env(steps: int = 3000, rounds: int = 5, seed: int = 0) -> str:
@@ -255,21 +247,3 @@ def bench_agents(steps: int = 2000, sac_steps: int = 600, n_envs: int = 8, encod
         f"| on guided observations (frame + CNN every step) | {sac_guided:,.1f} | {sac_guided / sac_plain:.2f} |",
     ]
     return "\n".join(lines)
-
-
-def _stepper_on(env: gym.Env, seed: int) -> Callable[[int], float]:
-    """Like :func:`_stepper`, for an env already made (wrapped)."""
-    actions = np.random.default_rng(seed).uniform(-1, 1, size=(100_000, 2)).astype(np.float32)
-
-    def run(n: int) -> float:
-        episode = seed
-        env.reset(seed=episode)
-        start = time.perf_counter()
-        for action in actions[:n]:
-            _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                episode += 1
-                env.reset(seed=episode)
-        return n / (time.perf_counter() - start)
-
-    return run

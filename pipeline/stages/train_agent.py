@@ -32,8 +32,8 @@ from pipeline.agents import (
     make_training_env,
     resume,
 )
-from pipeline.bench import machine_description
 from pipeline.guidance import Guidance
+from pipeline.machine import machine_description
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
 from pipeline.stages import paths
 

@@ -23,7 +23,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from pipeline.encoders import BimodalEncoder
+from pipeline.encoders import BimodalEncoder, checksum
 from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.regions import REGIONS
 from pipeline.render import FRAME_SHAPE
@@ -50,8 +50,6 @@ class Guidance:
         expected_checksum: str | None = None,
         lexicon: Lexicon | None = None,
     ) -> None:
-        from pipeline.encoders import checksum
-
         self.encoder_dir = FilePath(encoder_dir)
         self.model = BimodalEncoder.load(self.encoder_dir)
         self.checksum = checksum(self.encoder_dir)

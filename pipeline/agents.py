@@ -45,20 +45,20 @@ def check_hyperparameters(name: str, settings: AlgoParams) -> None:
         )
 
 
+def _monitored_env(languages: Sequence[str]) -> gym.Env:
+    """The rendering env on the training paths in ``languages``, with SB3's episode Monitor."""
+    env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
+    return Monitor(env, info_keywords=("is_success",))
+
+
 def make_guided_env(languages: Sequence[str], guidance: Guidance) -> gym.Env:
     """One guided env (28-dim observations) on the training paths in ``languages``."""
-    env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
-    return GuidedObservation(Monitor(env, info_keywords=("is_success",)), guidance)
+    return GuidedObservation(_monitored_env(languages), guidance)
 
 
 def make_training_env(languages: Sequence[str], n_envs: int, guidance: Guidance, seed: int) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
-
-    def make() -> gym.Env:
-        env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
-        return FrameObservation(Monitor(env, info_keywords=("is_success",)), guidance.phrase_index)
-
-    venv = DummyVecEnv([make] * n_envs)
+    venv = DummyVecEnv([lambda: FrameObservation(_monitored_env(languages), guidance.phrase_index)] * n_envs)
     venv.seed(seed)
     return GuidanceVecEnv(venv, guidance)
 

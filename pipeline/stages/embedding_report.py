@@ -119,6 +119,12 @@ def umap_2d(vectors: np.ndarray, seed: int, neighbours: int) -> np.ndarray:
     return reducer.fit_transform(vectors)
 
 
+def save_figure(figure, path: FilePath, dpi: int) -> None:
+    figure.tight_layout()
+    figure.savefig(path, dpi=dpi)
+    plt.close(figure)
+
+
 def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
     figure, axes = plt.subplots(figsize=(7, 5.5))
     for language, marker in MARKERS.items():
@@ -134,9 +140,7 @@ def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
     ]
     axes.legend(handles=handles, fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
     axes.set_title("UMAP of region text embeddings (colour: region, marker: language)")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path, dpi=110)
 
 
 def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
@@ -146,9 +150,7 @@ def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
         axes.scatter(part.umap_x, part.umap_y, color=COLORS[k], s=14, label=region)
     axes.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
     axes.set_title("UMAP of test-frame image embeddings (colour: the frame's region)")
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
+    save_figure(figure, path, dpi=110)
 
 
 def plot_similarity(similarity: pd.DataFrame, path: FilePath) -> None:
@@ -160,9 +162,7 @@ def plot_similarity(similarity: pd.DataFrame, path: FilePath) -> None:
     axes.set_yticks(range(len(labels)), labels, fontsize=7)
     figure.colorbar(image, fraction=0.04)
     axes.set_title("Cosine similarity of all region texts")
-    figure.tight_layout()
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
+    save_figure(figure, path, dpi=100)
 
 
 def table_2(model: BimodalEncoder) -> pd.DataFrame:

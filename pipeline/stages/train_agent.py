@@ -26,7 +26,6 @@ from stable_baselines3.common.callbacks import CallbackList
 from pipeline.agents import (
     Checkpoint,
     GuidedEvalCallback,
-    check_hyperparameters,
     make_guided_env,
     make_model,
     make_training_env,
@@ -48,7 +47,6 @@ def main(argv: list[str] | None = None) -> None:
         raise ParamsError(f"usage: train_agent <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
     curriculum = argv[0]
     settings = params.algos[params.algo]
-    check_hyperparameters(params.algo, settings)
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]
     guidance = Guidance(paths.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)

@@ -119,6 +119,7 @@ stages:
       - pipeline/stages/train_agent.py
       - pipeline/stages/paths.py
       - pipeline/agents.py
+      - pipeline/shaping.py
       - pipeline/guidance.py
       - pipeline/machine.py
       - pipeline/episodes.py
@@ -147,11 +148,91 @@ stages:
       - reports/training/${item.curriculum}:
           cache: false
 
+  evaluate:
+    matrix:
+      curriculum: [telugu, multi]
+    cmd: python -m pipeline.stages.evaluate ${item.curriculum}
+    deps:
+      - pipeline/stages/evaluate.py
+      - pipeline/stages/paths.py
+      - pipeline/evaluation.py
+      - pipeline/agents.py
+      - pipeline/shaping.py
+      - pipeline/guidance.py
+      - pipeline/episodes.py
+      - pipeline/encoders.py
+      - pipeline/env.py
+      - pipeline/reward.py
+      - pipeline/render.py
+      - pipeline/pilot.py
+      - pipeline/regions.py
+      - pipeline/lexicon.py
+      - pipeline/suites.py
+      - pipeline/params.py
+      - pipeline/datasets.py
+      - pipeline/data/lexicon.json
+      - pipeline/data/suites.json
+      - models/encoders
+      - models/agents/${item.curriculum}
+    params:
+      - seed
+      - curricula.${item.curriculum}
+      - evaluate
+    outs:
+      - reports/eval/${item.curriculum}:
+          cache: false
+      - data/eval/${item.curriculum}
+
+  report:
+    cmd: python -m pipeline.stages.report
+    deps:
+      - pipeline/stages/report.py
+      - pipeline/stages/evaluate.py
+      - pipeline/stages/paths.py
+      - pipeline/flight.py
+      - pipeline/plots.py
+      - pipeline/fonts.py
+      - pipeline/evaluation.py
+      - pipeline/agents.py
+      - pipeline/shaping.py
+      - pipeline/guidance.py
+      - pipeline/episodes.py
+      - pipeline/encoders.py
+      - pipeline/env.py
+      - pipeline/reward.py
+      - pipeline/render.py
+      - pipeline/regions.py
+      - pipeline/lexicon.py
+      - pipeline/suites.py
+      - pipeline/params.py
+      - pipeline/datasets.py
+      - pipeline/data/lexicon.json
+      - pipeline/data/suites.json
+      - models/encoders
+      - models/agents
+      - reports/eval
+      - data/eval
+      - reports/training
+      - reports/embeddings/metrics.json
+    params:
+      - seed
+      - algo
+      - curricula
+      - training.shaping
+      - evaluate
+    outs:
+      - reports/README.md:
+          cache: false
+      - reports/figures:
+          cache: false
+
 metrics:
   - reports/embeddings/metrics.json
   - reports/encoders/metrics.json
   - reports/training/telugu/metrics.json
   - reports/training/multi/metrics.json
+  - reports/eval/telugu/metrics.json
+  - reports/eval/multi/metrics.json
 
 plots:
   - encoder loss (paper Figure 6):
@@ -184,3 +265,17 @@ plots:
         reports/training/telugu/plots/metrics/eval/mean_length.tsv: mean_length
         reports/training/multi/plots/metrics/eval/mean_length.tsv: mean_length
       x_label: env steps
+  - evaluation success per path (paper Tables 3-5):
+      template: bar_horizontal
+      x: success_rate
+      y:
+        reports/eval/telugu/paths.csv: label
+        reports/eval/multi/paths.csv: label
+      x_label: success rate (agent)
+  - evaluation reward per path (paper Tables 3-5):
+      template: bar_horizontal
+      x: reward
+      y:
+        reports/eval/telugu/paths.csv: label
+        reports/eval/multi/paths.csv: label
+      x_label: paper reward (agent, mean)

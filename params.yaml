@@ -52,6 +52,7 @@ training:
   eval_every: 5000       # env steps between evaluations on the curriculum's paths
   eval_episodes: 9       # deterministic episodes per evaluation, seeds disjoint from training
   checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
+  shaping: 0.0           # training reward only: + this much per world unit flown along the path (0: paper reward)
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the Stable-Baselines3 class as keyword arguments). Steps are sized for the 2-core machine; the
@@ -96,3 +97,10 @@ ddpg:
     train_freq: 1
     gradient_steps: 1
     learning_starts: 10000
+
+# --- Evaluation (stage evaluate, a matrix over the curricula; the paper's reward) ---
+evaluate:
+  episodes: 10           # per path, deterministic actions, seeds disjoint from training
+  suites:                # besides `seen` (the curriculum's training paths), always flown
+    telugu: [unseen_telugu]          # paper Table 3
+    multi: [mixed, unseen_multi]     # paper Tables 4 and 5

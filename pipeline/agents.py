@@ -21,6 +21,7 @@ import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.episodes import run_episode
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
 from pipeline.params import ALGOS, PARAMS_FILE, AlgoParams, ParamsError
+from pipeline.shaping import ProgressShaping
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
 assert tuple(ALGORITHMS) == ALGOS
@@ -45,20 +46,27 @@ def check_hyperparameters(name: str, settings: AlgoParams) -> None:
         )
 
 
-def _monitored_env(languages: Sequence[str]) -> gym.Env:
-    """The rendering env on the training paths in ``languages``, with SB3's episode Monitor."""
+def monitored_env(languages: Sequence[str], shaping: float = 0.0) -> gym.Env:
+    """The rendering env on the training paths in ``languages``, with SB3's episode Monitor.
+
+    With ``shaping`` > 0 the agent is trained on the shaped reward (``pipeline.shaping``); the
+    Monitor, inside the shaping, still records the paper's reward.
+    """
     env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
-    return Monitor(env, info_keywords=("is_success",))
+    env = Monitor(env, info_keywords=("is_success",))
+    return ProgressShaping(env, shaping) if shaping > 0 else env
 
 
 def make_guided_env(languages: Sequence[str], guidance: Guidance) -> gym.Env:
     """One guided env (28-dim observations) on the training paths in ``languages``."""
-    return GuidedObservation(_monitored_env(languages), guidance)
+    return GuidedObservation(monitored_env(languages), guidance)
 
 
-def make_training_env(languages: Sequence[str], n_envs: int, guidance: Guidance, seed: int) -> GuidanceVecEnv:
+def make_training_env(
+    languages: Sequence[str], n_envs: int, guidance: Guidance, seed: int, shaping: float = 0.0
+) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
-    venv = DummyVecEnv([lambda: FrameObservation(_monitored_env(languages), guidance.phrase_index)] * n_envs)
+    venv = DummyVecEnv([lambda: FrameObservation(monitored_env(languages, shaping), guidance.phrase_index)] * n_envs)
     venv.seed(seed)
     return GuidanceVecEnv(venv, guidance)
 
@@ -202,3 +210,27 @@ def resume(folder: FilePath, run: dict, name: str, env) -> BaseAlgorithm | None:
     if hasattr(model, "load_replay_buffer") and (folder / Checkpoint.BUFFER).exists():
         model.load_replay_buffer(folder / Checkpoint.BUFFER)
     return model
+
+
+MODEL_FILE = "model.zip"
+RECORD_FILE = "agent.json"
+
+
+class AgentNotFoundError(FileNotFoundError):
+    """No trained agent where one was expected."""
+
+
+def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, dict, Guidance]:
+    """A trained agent (``train_agent``'s output folder): the SB3 model, its record, and the
+    guidance built from the very encoders it was trained with (checked by checksum)."""
+    folder = FilePath(folder)
+    model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
+    if not model_file.exists() or not record_file.exists():
+        raise AgentNotFoundError(
+            f"no trained agent in {folder} (it needs {MODEL_FILE} and {RECORD_FILE}); it is made by the "
+            f"'train_agent' stage: run `dvc repro train_agent@{folder.name}`"
+        )
+    record = json.loads(record_file.read_text())
+    guidance = Guidance(encoder_dir, expected_checksum=record["encoder_checksum"])
+    model = algorithm(record["algo"]).load(model_file, device="cpu")
+    return model, record, guidance

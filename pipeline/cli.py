@@ -1,4 +1,4 @@
-"""Command line: ``python -m pipeline bench env`` and the pilot's success check."""
+"""Command line of the project: fly an instruction, compare algorithms, benchmarks, the pilot check."""
 
 from __future__ import annotations
 
@@ -27,6 +27,44 @@ def _pilot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fly(args: argparse.Namespace) -> int:
+    from pipeline.lexicon import default_lexicon
+
+    path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
+    from pipeline.agents import load_agent
+    from pipeline.flight import flight_images, fly, write_gif
+    from pipeline.stages import paths
+
+    model, record, guidance = load_agent(paths.AGENTS / args.curriculum, paths.ENCODERS)
+    print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
+
+    def reached(step: int, waypoint) -> None:
+        print(f"  step {step:4d}: reached {waypoint.text} ({waypoint.region}, {waypoint.language})")
+
+    flight = fly(model, guidance, path, seed=args.seed, record_frames=args.gif is not None, on_waypoint=reached)
+    r = flight.result
+    print(f"{flight.outcome}")
+    print(f"waypoints {r.waypoints_reached}/{r.path_length}, {r.steps} steps, paper reward {r.reward:.1f}")
+    if args.gif is not None:
+        write_gif(flight_images(flight, path, f"{args.curriculum} agent, seed {args.seed}"), args.gif)
+        print(f"wrote {args.gif}")
+    return 0 if r.success else 1
+
+
+def _compare(args: argparse.Namespace) -> int:
+    import json
+
+    from pipeline.compare import comparison_markdown, exp_show_document
+
+    if args.input is None:
+        document = exp_show_document()
+    else:
+        with open(args.input, encoding="utf-8") as f:
+            document = json.load(f)
+    print(comparison_markdown(document))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -49,9 +87,36 @@ def main(argv: list[str] | None = None) -> int:
     pilot.add_argument("--noise", type=float, default=0.0, help="action noise std (default 0)")
     pilot.set_defaults(run=_pilot)
 
+    fly = commands.add_parser(
+        "fly",
+        help="fly a trained agent on any instruction",
+        description="Fly the trained agent of a curriculum (models/agents/<curriculum>, made by `dvc repro`) "
+        "on an instruction: waypoints separated by commas, each in English, Telugu, Tamil or Malayalam, from "
+        "'top center' to 'bottom center'. Prints each waypoint as it is reached, the paper's reward and the "
+        "outcome; exit status 0 on success, 1 on a failed flight, 2 on a bad instruction or a missing agent.",
+    )
+    fly.add_argument("instruction", help='e.g. "top center, మధ్య కుడి, நடு மையம், bottom center"')
+    fly.add_argument("--curriculum", default="multi", help="which trained agent flies (default: multi)")
+    fly.add_argument("--seed", type=int, default=0, help="env seed: terrain and initial push (default 0)")
+    fly.add_argument("--gif", metavar="FILE", help="also write the flight as an animated GIF")
+    fly.set_defaults(run=_fly)
+
+    compare = commands.add_parser(
+        "compare",
+        help="SAC / PPO / DDPG tables from `dvc exp show --json`",
+        description="After `dvc exp run --queue -S algo=sac,ppo,ddpg` and `dvc queue start`: the paper's "
+        "three-algorithm tables (per curriculum and suite) as Markdown, from the experiments' evaluations.",
+    )
+    compare.add_argument("--input", metavar="FILE", help="a saved `dvc exp show --json` (default: run it)")
+    compare.set_defaults(run=_compare)
+
     args = parser.parse_args(argv)
+    from pipeline.agents import AgentNotFoundError
+    from pipeline.compare import CompareError
+    from pipeline.guidance import EncoderMismatchError
+
     try:
         return args.run(args)
-    except InstructionError as error:
+    except (InstructionError, AgentNotFoundError, EncoderMismatchError, CompareError) as error:
         print(f"error: {error}", file=sys.stderr)
         return 2

@@ -41,10 +41,16 @@ def run_episode(
     seed: int | None = None,
     instruction: str | Path | None = None,
     record_trajectory: bool = False,
+    on_step: Callable[[dict], None] | None = None,
 ) -> EpisodeResult:
-    """Reset ``env`` (with ``instruction`` if given) and step ``policy`` until the episode ends."""
+    """Reset ``env`` (with ``instruction`` if given) and step ``policy`` until the episode ends.
+
+    ``on_step(info)`` is called after the reset and after every step (for frames, live output).
+    """
     options = {"instruction": instruction} if instruction is not None else None
     observation, info = env.reset(seed=seed, options=options)
+    if on_step is not None:
+        on_step(info)
     lander = env.unwrapped
     total, steps, landed = 0.0, 0, False
     trajectory = []
@@ -55,6 +61,8 @@ def run_episode(
         landed = landed or all(lander.legs_on_pad())
         if record_trajectory:
             trajectory.append((float(lander.lander.position[0]), float(lander.lander.position[1])))
+        if on_step is not None:
+            on_step(info)
         if terminated or truncated:
             break
     return EpisodeResult(

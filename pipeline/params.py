@@ -15,9 +15,11 @@ from typing import Any
 import yaml
 
 from pipeline.lexicon import InstructionError, default_lexicon
+from pipeline.suites import suite_names
 
 PARAMS_FILE = "params.yaml"
 SPLITS = ("train", "validation", "test")
+MAX_EPISODES_PER_PATH = 1000  # evaluation episode numbers get 3 digits of the env seed
 
 
 class ParamsError(ValueError):
@@ -94,6 +96,17 @@ class TrainingParams:
     eval_episodes: int
     checkpoint_every: int
     """Env steps between checkpoints (model and replay buffer) that an interrupted run resumes from."""
+    shaping: float = 0.0
+    """Training reward only: the paper's plus this much per world unit of progress along the path
+    (``pipeline.shaping``); 0 trains on the paper's reward."""
+
+
+@dataclass(frozen=True)
+class EvaluateParams:
+    episodes: int
+    """Episodes flown per path, deterministic actions, seeds disjoint from training's."""
+    suites: dict[str, tuple[str, ...]]
+    """Curriculum -> the evaluation suites its agent flies besides ``seen`` (its training paths)."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +121,7 @@ class Params:
     """Curriculum name -> the languages its training paths are written in."""
     algos: dict[str, AlgoParams]
     training: TrainingParams
+    evaluate: EvaluateParams
 
 
 class _Section:
@@ -199,7 +213,22 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             )
         curricula[str(name)] = languages_of
     algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
-    training = _Section(document, "training", ("eval_every", "eval_episodes", "checkpoint_every"))
+    training = _Section(document, "training", ("eval_every", "eval_episodes", "checkpoint_every", "shaping"))
+
+    evaluate = _Section(document, "evaluate", ("episodes", "suites"))
+    episodes = evaluate.integer("episodes", 1)
+    if episodes > MAX_EPISODES_PER_PATH:
+        raise ParamsError(f"{PARAMS_FILE}: 'evaluate.episodes' must be at most {MAX_EPISODES_PER_PATH}, not {episodes}")
+    suites_section = _Section({"evaluate.suites": evaluate.get("suites")}, "evaluate.suites", tuple(curricula))
+    suites = {}
+    for name in curricula:
+        listed = suites_section.values.get(name, [])
+        if not isinstance(listed, list) or not all(s in suite_names() for s in listed):
+            raise ParamsError(
+                f"{PARAMS_FILE}: 'evaluate.suites.{name}' must list suites of {', '.join(suite_names())}, "
+                f"not {listed!r} (the seen suite is always flown)"
+            )
+        suites[name] = tuple(listed)
 
     report = _Section(document, "data_report", ("samples",))
     encoders = _Section(
@@ -238,7 +267,9 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             eval_every=training.integer("eval_every", 1),
             eval_episodes=training.integer("eval_episodes", 1),
             checkpoint_every=training.integer("checkpoint_every", 1),
+            shaping=training.number("shaping"),
         ),
+        evaluate=EvaluateParams(episodes=episodes, suites=suites),
     )
 
 

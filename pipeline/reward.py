@@ -61,6 +61,10 @@ class PathProgress:
         self._final = len(path) - 1
         # Reference points: each region's center, but the pad for the final waypoint.
         self._points = [region_center(w.region) for w in self._waypoints[:-1]] + [(PAD_X, LANDED_Y)]
+        # Path length left after each reference point (for the shaping potential).
+        self._tail = [0.0] * len(self._points)
+        for i in range(len(self._points) - 2, -1, -1):
+            self._tail[i] = self._tail[i + 1] + math.dist(self._points[i], self._points[i + 1])
 
     @property
     def complete(self) -> bool:
@@ -89,6 +93,16 @@ class PathProgress:
     def target_point(self) -> tuple[float, float]:
         """The target's reference point: its region's center, or the pad for the final waypoint."""
         return self._points[min(self.reached, self._final)]
+
+    def remaining_distance(self, x: float, y: float) -> float:
+        """Length of the path left to fly from ``(x, y)``: to the target, then point to point to the pad.
+
+        It never grows when a waypoint is reached (triangle inequality), so its decrease measures
+        progress along the whole path, not just towards the current target.
+        """
+        i = min(self.reached, self._final)
+        tx, ty = self._points[i]
+        return math.hypot(x - tx, y - ty) + self._tail[i]
 
     def update(self, region: str) -> bool:
         """Mark the target reached if ``region`` is its region; return whether it was."""

@@ -17,12 +17,16 @@ from pipeline.lexicon import InstructionError, Lexicon, Path, default_lexicon
 PAPER_LANGUAGES = ("en", "te", "ta", "ml")
 
 
+SEEN = "seen"  # the suite of a curriculum's own training paths
+
+
 @dataclass(frozen=True)
 class SuitePath:
     """One evaluation path and the average reward the paper reports for it, per algorithm."""
 
     path: Path
     paper_reward: dict[str, float]
+    """Algorithm -> the paper's average reward on this path; empty where the paper gives none."""
 
 
 @cache
@@ -44,7 +48,28 @@ def training_paths(languages: Sequence[str], lexicon: Lexicon | None = None) -> 
 
 
 def suite_names() -> tuple[str, ...]:
+    """The paper's evaluation suites of unseen and mixed-language paths (``seen`` is per curriculum)."""
     return tuple(_document()["suites"])
+
+
+def suite_title(name: str) -> str:
+    if name == SEEN:
+        return "Seen paths (the curriculum's training paths)"
+    return _document()["suites"][name]["title"]
+
+
+def seen_suite(languages: Sequence[str], lexicon: Lexicon | None = None) -> list[SuitePath]:
+    """The ``seen`` suite of a curriculum: its training paths (the paper reports no per-path numbers)."""
+    return [SuitePath(path=path, paper_reward={}) for path in training_paths(languages, lexicon)]
+
+
+def paper_average(name: str, languages: Sequence[str], algo: str) -> float | None:
+    """The paper's average reward of ``algo`` on suite ``name`` (``seen``: for a curriculum of
+    ``languages``); None where the paper gives no number."""
+    if name == SEEN:
+        return _document()["seen_paper_reward"].get(" ".join(sorted(languages)), {}).get(algo)
+    rewards = [entry.paper_reward.get(algo) for entry in suite(name)]
+    return None if None in rewards else round(sum(rewards) / len(rewards), 2)
 
 
 def suite(name: str, lexicon: Lexicon | None = None) -> list[SuitePath]:

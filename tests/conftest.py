@@ -33,7 +33,8 @@ def default_params_document() -> dict:
 def tiny_document(document: dict) -> dict:
     """The default params shrunk to seconds per stage (agents: a few hundred steps)."""
     tiny = with_overrides(document, TINY_OVERRIDES)
-    tiny["training"] = {"eval_every": 100, "eval_episodes": 1, "checkpoint_every": 100}
+    tiny["training"] = {**document["training"], "eval_every": 100, "eval_episodes": 1, "checkpoint_every": 100}
+    tiny["evaluate"] = {**document["evaluate"], "episodes": 1}
     for algo in ("sac", "ppo", "ddpg"):
         section = copy.deepcopy(document[algo])
         section["steps"] = {name: 200 for name in document["curricula"]}
@@ -49,3 +50,27 @@ def tiny_document(document: dict) -> dict:
 @pytest.fixture(scope="session")
 def tiny_params_document(default_params_document) -> dict:
     return tiny_document(default_params_document)
+
+
+@pytest.fixture(scope="session")
+def encoder_dir(tmp_path_factory):
+    """Untrained encoders saved as the train_encoders stage saves them (the wrappers don't care)."""
+    import torch
+
+    from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
+    from pipeline.lexicon import default_lexicon
+    from pipeline.regions import REGIONS
+
+    torch.manual_seed(0)
+    lexicon = default_lexicon()
+    texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+    folder = tmp_path_factory.mktemp("encoders")
+    BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).save(folder)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def guidance(encoder_dir):
+    from pipeline.guidance import Guidance
+
+    return Guidance(encoder_dir, expected_embedding_dim=10)

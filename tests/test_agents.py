@@ -3,7 +3,6 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch
 
 import pipeline  # noqa: F401
 from pipeline.agents import (
@@ -16,28 +15,11 @@ from pipeline.agents import (
     make_training_env,
     resume,
 )
-from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ParamsError, parse_params
-from pipeline.regions import REGIONS
 
 LEXICON = default_lexicon()
-
-
-@pytest.fixture(scope="module")
-def encoder_dir(tmp_path_factory):
-    """Untrained encoders saved as the train_encoders stage saves them (the wrappers don't care)."""
-    torch.manual_seed(0)
-    texts = [LEXICON.phrase(r, lang) for lang in LEXICON.languages for r in REGIONS]
-    folder = tmp_path_factory.mktemp("encoders")
-    BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).save(folder)
-    return folder
-
-
-@pytest.fixture(scope="module")
-def guidance(encoder_dir):
-    return Guidance(encoder_dir, expected_embedding_dim=10)
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@ a second run does nothing, and a param change reruns only the stages that read i
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -24,7 +25,11 @@ STAGES = (
     "embedding_report",
     "train_agent@telugu",
     "train_agent@multi",
+    "evaluate@telugu",
+    "evaluate@multi",
+    "report",
 )
+MAX_FIGURE_BYTES = 400_000  # small enough to commit
 EMBEDDING_REPORT_FILES = (
     "metrics.json",
     "README.md",
@@ -119,6 +124,57 @@ def test_metrics_and_plots_are_wired(project):
     assert "loss.tsv" in plots
 
 
+@pytest.mark.parametrize(
+    ("curriculum", "suites"), [("telugu", {"seen", "unseen_telugu"}), ("multi", {"seen", "mixed", "unseen_multi"})]
+)
+def test_evaluation_writes_metrics_per_suite_and_every_episode(project, curriculum, suites):
+    metrics = json.loads((project / "reports/eval" / curriculum / "metrics.json").read_text())
+    assert set(metrics) == suites
+    for name, entry in metrics.items():
+        assert {"reward", "reward_std", "success_rate", "completion", "landing_rate", "mean_length"} <= set(entry)
+        assert entry["paper_reward"] is not None, name  # the paper gives every average of SAC
+    assert set(json.loads((project / "reports/eval" / curriculum / "pilot.json").read_text())) == suites
+    paths = pd.read_csv(project / "reports/eval" / curriculum / "paths.csv")
+    assert len(paths) == sum(len(entry["paths"]) for entry in metrics.values())
+    episodes = pd.read_parquet(project / "data/eval" / curriculum / "episodes.parquet")
+    assert set(episodes.pilot) == {"agent", "pilot"} and len(episodes) == 2 * len(paths)  # 1 episode per path
+
+
+def test_the_report_renders_with_every_picture_it_links(project):
+    page = (project / "reports/README.md").read_text(encoding="utf-8")
+    for table in ("paper Table 3", "paper Table 4", "paper Table 5", "Headline"):
+        assert table in page
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page)
+    assert any(link.endswith(".gif") for link in links) and any(link.endswith(".png") for link in links)
+    for link in links:
+        file = project / "reports" / link
+        assert file.is_file(), link
+        assert 0 < file.stat().st_size < MAX_FIGURE_BYTES, link
+    assert "ఎగువ కేంద్రం" in page  # paths in their own scripts
+    shown = dvc("metrics", "show", cwd=project)
+    assert "reports/eval/telugu/metrics.json" in shown and "unseen_telugu" in shown
+
+
+def test_fly_prints_the_flight_and_writes_a_gif(project):
+    gif = project / "flight.gif"
+    result = subprocess.run(
+        [sys.executable, "-m", "pipeline", "fly", "top center, మధ్య కుడి, நடு மையம், bottom center", "--gif", str(gif)],
+        cwd=project,
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode in (0, 1), result.stderr  # 1: the tiny agent's flight fails
+    assert "paper reward" in result.stdout and "waypoints" in result.stdout
+    assert gif.stat().st_size > 0
+    bad = subprocess.run(
+        [sys.executable, "-m", "pipeline", "fly", "top center, middle centre"],
+        cwd=project,
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode == 2 and "middle centre" in bad.stderr and "Traceback" not in bad.stderr
+
+
 def test_second_repro_does_nothing(project):
     output = dvc("repro", cwd=project)
     assert "Running stage" not in output
@@ -137,6 +193,17 @@ def test_a_param_change_reruns_only_the_stages_that_read_it(project, tiny_params
         dry = dvc("repro", "--dry", cwd=project)
         assert "Running stage 'data_report'" in dry
         assert "Running stage 'collect'" not in dry and "Running stage 'pairs'" not in dry
+    finally:
+        (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
+
+
+def test_an_evaluation_param_change_reruns_only_evaluate_and_report(project, tiny_params_document):
+    changed = with_overrides(tiny_params_document, {"evaluate": {"episodes": 2}})
+    (project / "params.yaml").write_text(yaml.safe_dump(changed, allow_unicode=True), encoding="utf-8")
+    try:
+        dry = dvc("repro", "--dry", cwd=project)
+        ran = set(re.findall(r"Running stage '([^']+)'", dry))
+        assert ran == {"evaluate@telugu", "evaluate@multi", "report"}
     finally:
         (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
 

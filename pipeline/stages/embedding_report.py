@@ -28,6 +28,7 @@ from pipeline.encoders import BimodalEncoder
 from pipeline.fonts import font_file
 from pipeline.lexicon import default_lexicon
 from pipeline.params import load_params
+from pipeline.plots import save_figure
 from pipeline.regions import REGIONS
 from pipeline.stages import paths
 
@@ -117,12 +118,6 @@ def umap_2d(vectors: np.ndarray, seed: int, neighbours: int) -> np.ndarray:
         compatibility_layout=True,
     )
     return reducer.fit_transform(vectors)
-
-
-def save_figure(figure, path: FilePath, dpi: int) -> None:
-    figure.tight_layout()
-    figure.savefig(path, dpi=dpi)
-    plt.close(figure)
 
 
 def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:

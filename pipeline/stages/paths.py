@@ -14,6 +14,10 @@ EMBEDDINGS_REPORT = Path("reports/embeddings")  # stage embedding_report
 AGENTS = Path("models/agents")  # stage train_agent: one folder per curriculum
 TRAINING_REPORT = Path("reports/training")  # its curves, one folder per curriculum
 CHECKPOINTS = Path("models/checkpoints")  # resumable checkpoints (git-ignored, not a DVC output)
+EVAL_REPORT = Path("reports/eval")  # stage evaluate: metrics and per-path tables, per curriculum
+EVAL_EPISODES = Path("data/eval")  # stage evaluate: every episode flown, per curriculum
+REPORT = Path("reports/README.md")  # stage report: the results page
+FIGURES = Path("reports/figures")  # stage report: its pictures
 
 
 def agent_dirs(curriculum: str) -> tuple[Path, Path, Path]:

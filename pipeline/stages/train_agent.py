@@ -24,6 +24,8 @@ from dvclive import Live
 from stable_baselines3.common.callbacks import CallbackList
 
 from pipeline.agents import (
+    MODEL_FILE,
+    RECORD_FILE,
     Checkpoint,
     GuidedEvalCallback,
     make_guided_env,
@@ -35,9 +37,6 @@ from pipeline.guidance import Guidance
 from pipeline.machine import machine_description
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
 from pipeline.stages import paths
-
-MODEL_FILE = "model.zip"
-RECORD_FILE = "agent.json"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -57,9 +56,10 @@ def main(argv: list[str] | None = None) -> None:
             shutil.rmtree(folder)
     out.mkdir(parents=True)
 
-    env = make_training_env(languages, settings.n_envs, guidance, params.seed)
+    env = make_training_env(languages, settings.n_envs, guidance, params.seed, params.training.shaping)
     run = {
         "algo": params.algo,
+        "shaping": params.training.shaping,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }

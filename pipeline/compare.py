@@ -1,0 +1,122 @@
+"""``python -m pipeline compare``: the paper's SAC / PPO / DDPG tables from ``dvc exp show --json``.
+
+Train the three with ``dvc exp run --queue -S algo=sac,ppo,ddpg`` and ``dvc queue start``; this
+turns the experiments' evaluation metrics (``reports/eval/<curriculum>/metrics.json``) into one
+Markdown table per suite: each path with this project's reward and success per algorithm beside
+the paper's reward. Per algorithm the first experiment that has evaluation metrics is used (the
+workspace first, then the experiments as ``dvc exp show`` lists them); the table says which.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from collections.abc import Iterator
+
+from pipeline.lexicon import default_lexicon
+from pipeline.params import ALGOS
+from pipeline.suites import SEEN, seen_suite, suite, suite_title
+
+METRICS_PREFIX = "reports/eval/"
+METRICS_SUFFIX = "/metrics.json"
+
+
+class CompareError(RuntimeError):
+    """The experiments document is not what ``dvc exp show --json`` writes, or has no evaluations."""
+
+
+def exp_show_document() -> list:
+    """Run ``dvc exp show --json`` in the current folder."""
+    try:
+        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True, check=True)
+    except FileNotFoundError:
+        raise CompareError("`dvc` is not on PATH: activate the project's environment") from None
+    except subprocess.CalledProcessError as error:
+        raise CompareError(f"`dvc exp show --json` failed: {error.stderr.strip()}") from None
+    return json.loads(done.stdout)
+
+
+def _runs(node) -> Iterator[dict]:
+    """Every ``{"rev", "name", "data": {"params", "metrics"}}`` entry, depth first, in document order."""
+    if isinstance(node, list):
+        for item in node:
+            yield from _runs(item)
+    elif isinstance(node, dict):
+        data = node.get("data")
+        if isinstance(data, dict) and "params" in data:
+            yield node
+        for key in ("experiments", "revs"):
+            if node.get(key):
+                yield from _runs(node[key])
+
+
+def runs_by_algo(document) -> dict[str, tuple[str, dict[str, dict], dict]]:
+    """Algorithm -> (experiment name, curriculum -> its evaluation metrics, its params)."""
+    chosen: dict[str, tuple[str, dict[str, dict], dict]] = {}
+    for run in _runs(document):
+        data = run["data"]
+        params = ((data.get("params") or {}).get("params.yaml") or {}).get("data") or {}
+        algo = params.get("algo")
+        evaluations = {
+            file[len(METRICS_PREFIX) : -len(METRICS_SUFFIX)]: (entry or {}).get("data")
+            for file, entry in (data.get("metrics") or {}).items()
+            if file.startswith(METRICS_PREFIX) and file.endswith(METRICS_SUFFIX)
+        }
+        evaluations = {c: m for c, m in evaluations.items() if m}
+        if algo in ALGOS and evaluations and algo not in chosen:
+            chosen[algo] = (run.get("name") or run.get("rev") or "?", evaluations, params)
+    if not chosen:
+        raise CompareError(
+            "no experiment in the document has evaluation metrics (reports/eval/<curriculum>/metrics.json): "
+            "run `dvc repro` or `dvc exp run` first"
+        )
+    return chosen
+
+
+def _cell(entry: dict | None) -> str:
+    if not entry:
+        return "–"
+    return f"{entry['reward']:.1f} ({entry['success_rate']:.0%})"
+
+
+def _paper(value) -> str:
+    return "–" if value is None else f"{value:g}"
+
+
+def comparison_markdown(document) -> str:
+    """The Markdown tables: per curriculum and suite, each path and the suite's average."""
+    chosen = runs_by_algo(document)
+    algos = [a for a in ALGOS if a in chosen]
+    lexicon = default_lexicon()
+    header = "| # | path | " + " | ".join(f"{a.upper()} ours | {a.upper()} paper" for a in algos) + " |"
+    rule = "|---:|---|" + "---:|---:|" * len(algos)
+    lines = [
+        "Reward is the paper's; ours: mean reward (success rate) over the evaluation episodes. Columns from: "
+        + ", ".join(f"{a.upper()} = `{chosen[a][0]}`" for a in algos)
+        + ".",
+        "",
+    ]
+    curricula = list(dict.fromkeys(c for a in algos for c in chosen[a][1]))
+    for curriculum in curricula:
+        suites = list(dict.fromkeys(s for a in algos for s in (chosen[a][1].get(curriculum) or {})))
+        for name in suites:
+            per_algo = {a: (chosen[a][1].get(curriculum) or {}).get(name) for a in algos}
+            lines += [f"### {curriculum}: {suite_title(name)}", "", header, rule]
+            if name == SEEN:
+                languages = chosen[algos[0]][2].get("curricula", {}).get(curriculum, {}).get("languages", [])
+                entries = seen_suite(languages, lexicon) if languages else []
+            else:
+                entries = suite(name, lexicon)
+            numbers = sorted({int(n) for m in per_algo.values() if m for n in m.get("paths", {})})
+            for number in numbers:
+                known = number <= len(entries)
+                text = entries[number - 1].path.instruction if known else f"path {number}"
+                paper = entries[number - 1].paper_reward if known else {}
+                cells = [
+                    f"{_cell((per_algo[a] or {}).get('paths', {}).get(str(number)))} | {_paper(paper.get(a))}"
+                    for a in algos
+                ]
+                lines.append(f"| {number} | {text} | " + " | ".join(cells) + " |")
+            averages = [f"{_cell(per_algo[a])} | {_paper((per_algo[a] or {}).get('paper_reward'))}" for a in algos]
+            lines += ["| | **average** | " + " | ".join(averages) + " |", ""]
+    return "\n".join(lines)

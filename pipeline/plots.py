@@ -1,0 +1,14 @@
+"""Saving the report stages' Matplotlib figures, one way for all."""
+
+from __future__ import annotations
+
+from pathlib import Path as FilePath
+
+import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
+
+
+def save_figure(figure, path: FilePath, dpi: int) -> None:
+    """Lay out, save (PNG, no timestamp metadata: same figure, same bytes) and close ``figure``."""
+    figure.tight_layout()
+    figure.savefig(path, dpi=dpi, metadata={"Software": None})
+    plt.close(figure)

@@ -1,0 +1,258 @@
+"""Stage ``report``: the results page ``reports/README.md`` and its pictures in ``reports/figures/``.
+
+Reads the evaluations (``evaluate``), the training curves (``train_agent``) and the embedding
+metrics (``embedding_report``) of every curriculum and writes: the paper's headline averages and
+Tables 3, 4 and 5 with this run's reward and success beside the paper's; the training curves; per
+suite, the 3x3 grid with every flown trajectory, and a GIF of one flight (re-flown from its seed:
+the agent is deterministic) with the instruction in its own scripts.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path as FilePath
+
+import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
+import pandas as pd
+from matplotlib.patches import Rectangle
+
+from pipeline.agents import load_agent
+from pipeline.datasets import read_table
+from pipeline.evaluation import EPISODES_SCHEMA, curriculum_suites
+from pipeline.flight import flight_images, fly, write_gif
+from pipeline.params import Params, load_params
+from pipeline.plots import save_figure
+from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds
+from pipeline.stages import paths
+from pipeline.stages.evaluate import EPISODES_FILE
+from pipeline.suites import suite_title
+
+CURVES = ("success_rate", "mean_reward", "completion", "mean_length")
+PAD_HALF_WIDTH = 2.0  # LunarLander's helipad: 2 of its 10 terrain chunks of 2 world units
+CURVE_TABLE_ROWS = 12  # rows of the training-curve table on the page (the TSVs have them all)
+
+
+def read_json(file: FilePath, made_by: str) -> dict:
+    if not file.exists():
+        raise FileNotFoundError(
+            f"{file} does not exist; it is made by the '{made_by}' stage: run `dvc repro {made_by}`"
+        )
+    return json.loads(file.read_text(encoding="utf-8"))
+
+
+def training_curves(curriculum: str) -> pd.DataFrame:
+    """The training-time evaluations of a curriculum: step and each curve of :data:`CURVES`."""
+    folder = paths.TRAINING_REPORT / curriculum / "plots" / "metrics" / "eval"
+    curves = None
+    for name in CURVES:
+        file = folder / f"{name}.tsv"
+        if not file.exists():
+            return pd.DataFrame(columns=["step", *CURVES])  # too short a run to evaluate during training
+        column = pd.read_csv(file, sep="\t")[["step", name]]
+        curves = column if curves is None else curves.merge(column, on="step")
+    return curves
+
+
+def plot_training(curves: dict[str, pd.DataFrame], file: FilePath) -> None:
+    figure, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for curriculum, frame in curves.items():
+        axes[0].plot(frame.step, frame.success_rate, marker=".", label=curriculum)
+        axes[1].plot(frame.step, frame.mean_reward, marker=".", label=curriculum)
+    axes[0].set(xlabel="env steps", ylabel="success rate", ylim=(-0.03, 1.03), title="evaluation success")
+    axes[1].set(xlabel="env steps", ylabel="paper reward", title="evaluation reward")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend()
+    save_figure(figure, file, dpi=90)
+
+
+def plot_trajectories(episodes: pd.DataFrame, title: str, file: FilePath) -> None:
+    """The 3x3 grid with every episode's trajectory, one colour per path; failures dotted."""
+    figure, ax = plt.subplots(figsize=(6, 4.3))
+    for region in REGIONS:
+        x0, x1, y0, y1 = region_bounds(region)
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="0.7", lw=0.8))
+        ax.text((x0 + x1) / 2, y1 - 0.35, region, ha="center", va="top", fontsize=7, color="0.45")
+    ax.axhspan(0, PAD_Y, color="0.93", zorder=0)  # the ground, roughly: its terrain varies with the seed
+    ax.plot([PAD_X - PAD_HALF_WIDTH, PAD_X + PAD_HALF_WIDTH], [PAD_Y, PAD_Y], color="goldenrod", lw=3)
+    colours = plt.get_cmap("tab10")
+    for index, (number, group) in enumerate(episodes.groupby("path_number")):
+        colour = colours(index % 10)
+        for row in group.itertuples():
+            ax.plot(
+                row.trajectory_x,
+                row.trajectory_y,
+                color=colour,
+                alpha=0.55,
+                lw=1,
+                ls="-" if row.success else ":",
+            )
+        ax.plot([], [], color=colour, label=f"path {number}")
+    ax.set(xlim=(0, WORLD_W), ylim=(0, WORLD_H + 1), aspect="equal", title=title, xticks=[], yticks=[])
+    if episodes.path_number.nunique() <= 12:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    save_figure(figure, file, dpi=80)
+
+
+def percent(value: float) -> str:
+    return f"{value:.0%}"
+
+
+def suite_table(rows: pd.DataFrame, entries: list) -> str:
+    """Markdown: one row per path, this run beside the paper (where it gives a number)."""
+    lines = [
+        "| # | path | paper reward | reward (mean ± std) | success | completion | landing | steps | pilot success |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in rows.itertuples():
+        paper = "–" if pd.isna(row.paper_reward) else f"{row.paper_reward:g}"
+        lines.append(
+            f"| {row.path_number} | {entries[row.path_number - 1].path.instruction} | {paper} | "
+            f"{row.reward:.1f} ± {row.reward_std:.1f} | {percent(row.success_rate)} | {percent(row.completion)} | "
+            f"{percent(row.landing_rate)} | {row.mean_length:.0f} | {percent(row.pilot_success_rate)} |"
+        )
+    return "\n".join(lines)
+
+
+def gif_flight(episodes: pd.DataFrame) -> pd.Series:
+    """The episode a suite's GIF shows: its first success, or its first episode."""
+    successes = episodes[episodes.success]
+    return (successes if len(successes) else episodes).sort_values(["path_number", "episode"]).iloc[0]
+
+
+def curriculum_section(params: Params, curriculum: str, figures: FilePath) -> tuple[list[str], list[str]]:
+    """(headline table rows, page section) of one curriculum; draws its figures."""
+    languages = params.curricula[curriculum]
+    evaluation = paths.EVAL_REPORT / curriculum
+    metrics = read_json(evaluation / "metrics.json", f"evaluate@{curriculum}")
+    pilot = read_json(evaluation / "pilot.json", f"evaluate@{curriculum}")
+    rows = pd.read_csv(evaluation / "paths.csv")
+    table = read_table(paths.EVAL_EPISODES / curriculum / EPISODES_FILE, EPISODES_SCHEMA, f"evaluate@{curriculum}")
+    episodes = table.to_pandas()
+    agent_episodes = episodes[episodes.pilot == "agent"]
+    model, record, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
+
+    headline, section = [], [f"## The {curriculum} agent ({', '.join(languages)})", ""]
+    for name, entries in curriculum_suites(languages, params.evaluate.suites[curriculum]).items():
+        m, p = metrics[name], pilot[name]
+        paper = "–" if m["paper_reward"] is None else f"{m['paper_reward']:g}"
+        headline.append(
+            f"| {curriculum} | {suite_title(name)} | {len(entries)} | {paper} "
+            f"| {m['reward']:.1f} ± {m['reward_std']:.1f} "
+            f"| {percent(m['success_rate'])} | {percent(m['completion'])} | {percent(m['landing_rate'])} "
+            f"| {percent(p['success_rate'])} | {p['reward']:.1f} |"
+        )
+        suite_episodes = agent_episodes[agent_episodes.suite == name]
+        stem = f"{curriculum}_{name}"
+        plot_trajectories(suite_episodes, f"{curriculum} agent: {suite_title(name)}", figures / f"{stem}.png")
+        chosen = gif_flight(suite_episodes)
+        path = entries[int(chosen.path_number) - 1].path
+        flight = fly(model, guidance, path, seed=int(chosen.seed), record_frames=True)
+        outcome = "success" if flight.result.success else "failed"
+        title = f"{name} path {chosen.path_number}, seed {chosen.seed}: {outcome}"
+        write_gif(flight_images(flight, path, title), figures / f"{stem}.gif")
+        section += [
+            f"### {suite_title(name)}",
+            "",
+            f"{m['episodes']} episodes ({params.evaluate.episodes} per path). Paper's average reward for "
+            f"{record['algo'].upper()}: {paper}; this run: {m['reward']:.1f}, success {percent(m['success_rate'])}.",
+            "",
+            suite_table(rows[rows.suite == name], entries),
+            "",
+            f"![trajectories](figures/{stem}.png) ![flight](figures/{stem}.gif)",
+            "",
+            f"Trajectories of every episode (dotted: failed). The GIF re-flies path {chosen.path_number} "
+            f"with seed {chosen.seed} ({outcome}, {flight.result.steps} steps, reward {flight.result.reward:.1f}).",
+            "",
+        ]
+    return headline, section
+
+
+def main() -> None:
+    params = load_params()
+    figures = paths.FIGURES
+    if figures.exists():
+        shutil.rmtree(figures)
+    figures.mkdir(parents=True)
+    embeddings = read_json(paths.EMBEDDINGS_REPORT / "metrics.json", "embedding_report")
+
+    headline = [
+        "| agent | suite | paths | paper reward | reward (mean ± std) | success | completion | landing "
+        "| pilot success | pilot reward |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    sections, curves, records = [], {}, {}
+    for curriculum in params.curricula:
+        rows, section = curriculum_section(params, curriculum, figures)
+        headline += rows
+        sections += section
+        curves[curriculum] = training_curves(curriculum)
+        records[curriculum] = read_json(paths.AGENTS / curriculum / "agent.json", f"train_agent@{curriculum}")
+    plot_training(curves, figures / "training.png")
+
+    curve_lines = [
+        "| curriculum | env steps | success | reward | completion | length |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for curriculum, frame in curves.items():
+        shown = frame.iloc[:: max(1, -(-len(frame) // CURVE_TABLE_ROWS))] if len(frame) else frame
+        if len(frame) and shown.index[-1] != frame.index[-1]:
+            shown = pd.concat([shown, frame.iloc[[-1]]])
+        for row in shown.itertuples():
+            curve_lines.append(
+                f"| {curriculum} | {row.step:,} | {percent(row.success_rate)} | {row.mean_reward:.1f} | "
+                f"{percent(row.completion)} | {row.mean_length:.0f} |"
+            )
+    trained = [
+        f"| {c} | {r['algo']} | {r['steps']:,} | {r['wall_time_s']:.0f} s | {r['env_steps_per_s']} | "
+        f"{r['final_evaluation']['eval/success_rate']:.0%} |"
+        for c, r in records.items()
+    ]
+    machine = next(iter(records.values()))["machine"]
+    retrieval = ", ".join(f"{k} {v:.3f}" for k, v in embeddings["retrieval_top1"].items())
+    page = "\n".join(
+        [
+            "# Results",
+            "",
+            f"Written by the `report` stage of `dvc repro` (params.yaml: algo `{params.algo}`, seed {params.seed}, "
+            f"training reward shaping {params.training.shaping:g}, {params.evaluate.episodes} evaluation episodes "
+            f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
+            "",
+            "Rewards are the paper's reward (SPEC section 5, `pipeline/reward.py`), whatever the agent was "
+            "trained on; success is every waypoint reached in order and a landing that held. The pilot is the "
+            "scripted oracle flying the same episodes (same paths and seeds).",
+            "",
+            "## Headline: the paper's averages beside this run's",
+            "",
+            *headline,
+            "",
+            *sections,
+            "## Training",
+            "",
+            "| curriculum | algo | env steps | wall time | env steps/s | final success (training paths) |",
+            "|---|---|---:|---:|---:|---:|",
+            *trained,
+            "",
+            "![training curves](figures/training.png)",
+            "",
+            "Evaluations during training (deterministic episodes on the training paths; every row is in "
+            "`reports/training/<curriculum>/plots/metrics/eval/*.tsv`):",
+            "",
+            *curve_lines,
+            "",
+            "## Encoders",
+            "",
+            f"Test-split pair accuracy {embeddings['pair_accuracy']:.3f}, ROC-AUC {embeddings['pair_roc_auc']:.3f}, "
+            f"image-to-text retrieval top-1 {retrieval}, cross-language agreement "
+            f"{embeddings['cross_language_agreement']:.3f}. "
+            "The full report: [embeddings/README.md](embeddings/README.md).",
+            "",
+        ]
+    )
+    paths.REPORT.write_text(page, encoding="utf-8")
+    print(f"report: wrote {paths.REPORT} and {len(list(figures.iterdir()))} figures")
+
+
+if __name__ == "__main__":
+    main()

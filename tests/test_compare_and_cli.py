@@ -1,0 +1,107 @@
+import json
+
+import pytest
+
+from pipeline.cli import main
+from pipeline.compare import CompareError, comparison_markdown, runs_by_algo
+
+
+def metrics(reward: float, success: float, paper: float) -> dict:
+    return {
+        "reward": reward,
+        "reward_std": 1.0,
+        "success_rate": success,
+        "completion": 1.0,
+        "landing_rate": 1.0,
+        "mean_length": 300.0,
+        "episodes": 50,
+        "paper_reward": paper,
+        "paths": {str(n): {"reward": reward + n, "success_rate": success} for n in range(1, 6)},
+    }
+
+
+def run(name: str, algo: str, reward: float, success: float) -> dict:
+    return {
+        "rev": f"{name}-rev",
+        "name": name,
+        "data": {
+            "rev": f"{name}-rev",
+            "params": {"params.yaml": {"data": {"algo": algo, "curricula": {"telugu": {"languages": ["te"]}}}}},
+            "metrics": {
+                "reports/eval/telugu/metrics.json": {
+                    "data": {"seen": metrics(reward, success, 192.94), "unseen_telugu": metrics(reward, success, 183.2)}
+                },
+                "reports/embeddings/metrics.json": {"data": {"pair_accuracy": 0.98}},
+            },
+        },
+    }
+
+
+# The shape of `dvc exp show --json` (DVC 3): the workspace, then each commit with its experiments.
+DOCUMENT = [
+    {**run("workspace", "sac", 150.0, 0.9), "name": None, "rev": "workspace"},
+    {
+        **run("main", "sac", 140.0, 0.8),
+        "experiments": [
+            {"revs": [run("exp-ppo", "ppo", -50.0, 0.1)], "executor": None, "name": "exp-ppo"},
+            {"revs": [run("exp-ddpg", "ddpg", -200.0, 0.0)], "executor": None, "name": "exp-ddpg"},
+            {"revs": [run("exp-ppo-older", "ppo", -300.0, 0.0)], "executor": None, "name": "exp-ppo-older"},
+        ],
+    },
+]
+
+
+def test_the_first_run_per_algorithm_is_chosen():
+    chosen = runs_by_algo(DOCUMENT)
+    assert {algo: name for algo, (name, _, _) in chosen.items()} == {
+        "sac": "workspace",
+        "ppo": "exp-ppo",
+        "ddpg": "exp-ddpg",
+    }
+
+
+def test_comparison_tables_put_sac_ppo_ddpg_side_by_side_with_the_paper():
+    markdown = comparison_markdown(DOCUMENT)
+    assert "SAC ours | SAC paper | PPO ours | PPO paper | DDPG ours | DDPG paper" in markdown
+    table_3 = markdown.split("Unseen paths, Telugu (paper Table 3)")[1]
+    first = next(line for line in table_3.splitlines() if line.startswith("| 1 |"))
+    # Path 1 of Table 3 in Telugu script, ours (reward + path number in the made-up metrics) and the paper's.
+    assert "ఎగువ కేంద్రం, మధ్య కుడి, ఎగువ కుడి" in first
+    assert "151.0 (90%) | 181" in first and "-49.0 (10%) | -418.5" in first and "-199.0 (0%) | -180.5" in first
+    average = next(line for line in table_3.splitlines() if "**average**" in line)
+    assert "150.0 (90%) | 183.2" in average
+    seen = markdown.split("Seen paths")[1]
+    assert "ఎగువ కేంద్రం, మధ్య కేంద్రం, దిగువ కేంద్రం" in seen  # training path 1 in Telugu
+
+
+def test_a_document_without_evaluations_is_a_clear_error():
+    empty = [{"rev": "workspace", "name": None, "data": {"params": {}, "metrics": {}}}]
+    with pytest.raises(CompareError, match="evaluation metrics"):
+        comparison_markdown(empty)
+
+
+def test_compare_command_reads_a_saved_document(tmp_path, capsys):
+    file = tmp_path / "exp.json"
+    file.write_text(json.dumps(DOCUMENT), encoding="utf-8")
+    assert main(["compare", "--input", str(file)]) == 0
+    assert "DDPG = `exp-ddpg`" in capsys.readouterr().out
+
+
+def test_fly_with_a_bad_instruction_exits_2_with_the_parsers_message(capsys):
+    assert main(["fly", "top center, middle centre, bottom center"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown waypoint 'middle centre'" in err and "middle center" in err and "Traceback" not in err
+
+
+def test_fly_without_a_trained_agent_names_the_stage(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["fly", "top center, bottom center", "--curriculum", "telugu"]) == 2
+    assert "dvc repro train_agent@telugu" in capsys.readouterr().err
+
+
+def test_fly_help_explains_the_instruction(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["fly", "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert "commas" in out and "--gif" in out and "--curriculum" in out

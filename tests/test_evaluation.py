@@ -1,0 +1,178 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pandas as pd
+import pytest
+
+import pipeline  # noqa: F401
+from pipeline.agents import make_guided_env, make_model
+from pipeline.episodes import EpisodeResult
+from pipeline.evaluation import (
+    EpisodeRecord,
+    curriculum_suites,
+    episode_seed,
+    episodes_table,
+    fly_suites,
+    per_path,
+    pilot_policy,
+    policy_of,
+    suite_metrics,
+    summarize,
+)
+from pipeline.params import parse_params
+from pipeline.suites import SEEN, paper_average, suite, suite_names
+
+# SPEC section 4, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
+TC, TL, TR = "top center", "top left", "top right"
+MC, ML, MR = "middle center", "middle left", "middle right"
+BC = "bottom center"
+SPEC_SUITES = {
+    "unseen_telugu": [
+        ([TC, MR, TR, MC, BC], "te" * 5, (181, -418.5, -180.5)),
+        ([TC, MR, MC, BC], "te" * 4, (187, -95.4, -453.7)),
+        ([TC, TR, TC, TL, MC, BC], "te" * 6, (182, -299.7, -668.2)),
+        ([TC, TL, TC, TR, MR, MC, BC], "te" * 7, (185, -265.7, -441.9)),
+        ([TC, MR, MC, ML, BC], "te" * 5, (181, -87.9, -558.2)),
+    ],
+    "mixed": [
+        ([TC, MC, BC], ("en", "te", "ta"), (190.6, -185.6, -453.1)),
+        ([TC, MC, BC], ("ml", "ta", "te"), (195.1, -263.5, -159.1)),
+        ([TC, TR, MR, BC], ("ta", "ml", "en", "te"), (181.5, -423.6, -218.8)),
+        ([TC, TL, ML, BC], ("te", "en", "ta", "ml"), (180.7, -375.4, -476.4)),
+    ],
+    "unseen_multi": [
+        ([TC, ML, TL, TC, TR, MC, BC], ("en", "te", "ta", "ml", "en", "ml", "ml"), (180, -710.4, -230.2)),
+        ([TC, ML, TL, TC, MC, BC], ("ml", "ta", "te", "en", "ta", "te"), (165, -617.4, -252.9)),
+        ([TC, ML, TL, TC, MC, BC], ("te", "en", "ta", "ml", "ta", "te"), (148, -564.5, -198.1)),
+        ([TC, TL, TC, TR, MR, MC, BC], ("ta", "te", "ml", "en", "ml", "te", "en"), (-69, -366.7, -382.3)),
+        ([TC, MR, MC, ML, BC], ("te", "ml", "ta", "ta", "en"), (175.3, -188.6, -278.3)),
+    ],
+}
+
+
+def languages_of(spec) -> tuple[str, ...]:
+    return tuple(spec[i : i + 2] for i in range(0, len(spec), 2)) if isinstance(spec, str) else tuple(spec)
+
+
+def test_the_suites_are_those_of_spec_section_4():
+    assert suite_names() == tuple(SPEC_SUITES)
+    for name, expected in SPEC_SUITES.items():
+        entries = suite(name)
+        assert len(entries) == len(expected)
+        for entry, (regions, languages, rewards) in zip(entries, expected, strict=True):
+            assert entry.path.regions == tuple(regions)
+            assert entry.path.languages == languages_of(languages)
+            assert (entry.paper_reward["sac"], entry.paper_reward["ppo"], entry.paper_reward["ddpg"]) == rewards
+
+
+def test_paper_averages_match_the_papers_headline_numbers():
+    # SPEC section 4: unseen Telugu 183.2, mixed 186.9 (PPO -312, DDPG -326.8), unseen multi 119.8.
+    assert paper_average("unseen_telugu", ["te"], "sac") == 183.2
+    assert math.floor(paper_average("mixed", ["en"], "sac") * 10) / 10 == 186.9
+    assert round(paper_average("mixed", ["en"], "ppo")) == -312
+    assert math.floor(paper_average("unseen_multi", ["en"], "sac") * 10) / 10 == 119.8
+    assert paper_average(SEEN, ["te"], "sac") == 192.94
+    assert paper_average(SEEN, ["ml", "en", "ta", "te"], "ddpg") == -419.37
+    assert paper_average(SEEN, ["ta"], "sac") is None  # the paper trained no Tamil-only agent
+
+
+def test_curriculum_suites_start_with_the_seen_training_paths():
+    suites = curriculum_suites(["te"], ["unseen_telugu"])
+    assert list(suites) == [SEEN, "unseen_telugu"]
+    assert len(suites[SEEN]) == 9 and all(set(e.path.languages) == {"te"} for e in suites[SEEN])
+    assert len(curriculum_suites(["en", "te", "ta", "ml"], ["mixed", "unseen_multi"])[SEEN]) == 36
+
+
+def test_evaluation_seeds_are_distinct_and_far_from_training_seeds():
+    seeds = {episode_seed(0, path, episode) for path in range(1, 40) for episode in range(10)}
+    assert len(seeds) == 390 and min(seeds) > 100_000_000 and max(seeds) < 2**32
+    assert episode_seed(1, 1, 0) != episode_seed(0, 1, 0)  # the params' seed moves them
+    with pytest.raises(ValueError, match="episode"):
+        episode_seed(0, 1, 1000)
+
+
+def record(suite_name, number, episode, reward, success, reached, length, landed, steps=100):
+    result = EpisodeResult(
+        path=f"path {number}",
+        seed=episode,
+        reward=reward,
+        steps=steps,
+        success=success,
+        waypoints_reached=reached,
+        path_length=length,
+        landed=landed,
+        crashed=not success,
+        trajectory=[(1.0, 2.0), (1.5, 2.5), (2.0, 3.0)],
+    )
+    return EpisodeRecord(suite_name, number, "agent", episode, result)
+
+
+def hand_made_episodes() -> pd.DataFrame:
+    records = [
+        record("seen", 1, 0, 200.0, True, 3, 3, True, steps=300),
+        record("seen", 1, 1, -100.0, False, 2, 3, False, steps=100),
+        record("seen", 2, 0, 50.0, False, 1, 4, True, steps=200),
+        record("unseen", 1, 0, 10.0, True, 5, 5, True, steps=400),
+    ]
+    return episodes_table(records).to_pandas()
+
+
+def test_summary_metrics_on_hand_made_episodes():
+    episodes = hand_made_episodes()
+    seen = summarize(episodes[episodes.suite == "seen"])
+    assert seen["reward"] == pytest.approx(50.0)
+    assert seen["reward_std"] == pytest.approx(np.std([200.0, -100.0, 50.0]), abs=0.01)
+    assert seen["success_rate"] == pytest.approx(1 / 3, abs=1e-4)
+    assert seen["completion"] == pytest.approx((1 + 2 / 3 + 1 / 4) / 3, abs=1e-4)
+    assert seen["landing_rate"] == pytest.approx(2 / 3, abs=1e-4)
+    assert seen["mean_length"] == pytest.approx(200.0)
+    assert seen["episodes"] == 3
+
+
+def test_per_path_and_suite_metrics_on_hand_made_episodes():
+    episodes = hand_made_episodes()
+    rows = per_path(episodes)
+    assert list(zip(rows.suite, rows.path_number, strict=True)) == [("seen", 1), ("seen", 2), ("unseen", 1)]
+    assert rows.reward.tolist() == [50.0, 50.0, 10.0] and rows.reward_std.tolist() == [150.0, 0.0, 0.0]
+    metrics = suite_metrics(episodes, {"seen": 192.94, "unseen": None})
+    assert metrics["seen"]["paper_reward"] == 192.94 and metrics["unseen"]["paper_reward"] is None
+    assert metrics["seen"]["paths"] == {
+        "1": {"reward": 50.0, "success_rate": 0.5},
+        "2": {"reward": 50.0, "success_rate": 0.0},
+    }
+    assert metrics["unseen"]["success_rate"] == 1.0
+
+
+def test_trajectories_are_kept_every_second_step():
+    table = hand_made_episodes()
+    assert table.trajectory_x.iloc[0].tolist() == [1.0, 2.0]
+    assert table.trajectory_y.iloc[0].tolist() == [2.0, 3.0]
+
+
+def test_the_pilot_flies_the_suites_it_is_given():
+    env = gym.make("GuidedLunarLander-v0")
+    suites = {name: entries[:1] for name, entries in curriculum_suites(["te"], ["unseen_telugu"]).items()}
+    records = fly_suites(env, pilot_policy, suites, episodes=2, seed=0, pilot="pilot")
+    assert [(r.suite, r.path_number, r.episode) for r in records] == [
+        (SEEN, 1, 0),
+        (SEEN, 1, 1),
+        ("unseen_telugu", 1, 0),
+        ("unseen_telugu", 1, 1),
+    ]
+    assert all(r.result.success for r in records)  # the oracle row: the pilot flies these paths
+    assert records[0].result.seed == episode_seed(0, 1, 0)
+
+
+def test_agent_evaluation_is_deterministic_for_a_seed(default_params_document, guidance):
+    settings = parse_params(default_params_document).algos["sac"]
+    env = make_guided_env(["te"], guidance)
+    model = make_model("sac", settings, env, seed=0)
+    suites = {"unseen_telugu": suite("unseen_telugu")[:2]}
+
+    def flown(seed):
+        records = fly_suites(env, policy_of(model), suites, episodes=1, seed=seed)
+        return episodes_table(records).to_pylist()
+
+    assert flown(0) == flown(0)
+    assert flown(0) != flown(1)

@@ -1,0 +1,87 @@
+import math
+
+import gymnasium as gym
+import pytest
+from stable_baselines3.common.monitor import Monitor
+
+import pipeline  # noqa: F401
+from pipeline.agents import make_training_env, monitored_env
+from pipeline.lexicon import default_lexicon
+from pipeline.pilot import ScriptedPilot
+from pipeline.regions import LANDED_Y, PAD_X, region_center
+from pipeline.reward import PathProgress
+from pipeline.shaping import ProgressShaping
+
+LEXICON = default_lexicon()
+PATH = LEXICON.parse("top center, top right, middle right, bottom center")
+
+
+def test_remaining_distance_is_the_path_left_to_fly():
+    progress = PathProgress(PATH)
+    tr, mr = region_center("top right"), region_center("middle right")
+    x, y = region_center("top center")
+    expected = math.dist((x, y), tr) + math.dist(tr, mr) + math.dist(mr, (PAD_X, LANDED_Y))
+    assert progress.remaining_distance(x, y) == pytest.approx(expected)
+
+
+def test_reaching_a_waypoint_never_makes_the_path_left_longer():
+    progress = PathProgress(PATH)
+    for x, y, region in [(15.0, 11.0, "top right"), (15.0, 6.0, "middle right"), (10.0, 2.0, "bottom center")]:
+        before = progress.remaining_distance(x, y)
+        assert progress.update(region)
+        assert progress.remaining_distance(x, y) <= before + 1e-9
+
+
+def fly_pilot(env, seed=0):
+    pilot = ScriptedPilot()
+    env.reset(seed=seed, options={"instruction": PATH})
+    rewards, shaping, paper = [], [], []
+    while True:
+        _, reward, terminated, truncated, info = env.step(pilot.act(env.unwrapped))
+        rewards.append(reward)
+        shaping.append(info["shaping"])
+        paper.append(sum(info["reward_terms"].values()))
+        if terminated or truncated:
+            return rewards, shaping, paper, info
+
+
+def test_shaping_adds_coef_per_unit_of_progress_and_telescopes():
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0)
+    start = env.unwrapped  # potential at the start, read after reset
+    env.reset(seed=0, options={"instruction": PATH})
+    x0, y0 = start.lander.position
+    first = PathProgress(PATH).remaining_distance(x0, y0)
+    rewards, shaping, paper, info = fly_pilot(env)
+    assert info["is_success"]
+    assert rewards == pytest.approx([p + s for p, s in zip(paper, shaping, strict=True)])
+    x, y = start.lander.position
+    last = start.progress.remaining_distance(x, y)
+    assert sum(shaping) == pytest.approx(10.0 * (first - last), rel=1e-6)
+    assert sum(shaping) > 10.0 * 0.8 * first  # the pilot flew (nearly) the whole path
+
+
+def test_flying_away_from_the_target_costs():
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0)
+    env.reset(seed=0, options={"instruction": "top center, top left, middle left, bottom center"})
+    shaping = []
+    for _ in range(40):  # right booster only: drift right, away from top left
+        _, _, terminated, _, info = env.step([-1.0, 1.0])
+        shaping.append(info["shaping"])
+        if terminated:
+            break
+    assert sum(shaping) < 0
+
+
+def test_the_monitor_records_the_papers_reward_under_shaping(guidance):
+    env = monitored_env(["en"], shaping=10.0)
+    assert isinstance(env, ProgressShaping) and isinstance(env.env, Monitor)
+    rewards, shaping, paper, info = fly_pilot(env)
+    assert info["episode"]["r"] == pytest.approx(sum(paper), abs=1e-4)
+    assert sum(rewards) != pytest.approx(sum(paper))
+    venv = make_training_env(["en"], 1, guidance, seed=0, shaping=0.0)
+    assert not isinstance(venv.venv.envs[0].env, ProgressShaping)  # 0: the paper's reward
+
+
+def test_negative_coefficients_are_refused():
+    with pytest.raises(ValueError, match="coef"):
+        ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=-1.0)

@@ -54,14 +54,14 @@ def _fly(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     import json
 
-    from pipeline.compare import comparison_markdown, exp_show_document
+    from pipeline.compare import comparison_markdown, exp_show_document, seeds_markdown
 
     if args.input is None:
         document = exp_show_document()
     else:
         with open(args.input, encoding="utf-8") as f:
             document = json.load(f)
-    print(comparison_markdown(document))
+    print(seeds_markdown(document) if args.seeds else comparison_markdown(document))
     return 0
 
 
@@ -108,6 +108,11 @@ def main(argv: list[str] | None = None) -> int:
         "three-algorithm tables (per curriculum and suite) as Markdown, from the experiments' evaluations.",
     )
     compare.add_argument("--input", metavar="FILE", help="a saved `dvc exp show --json` (default: run it)")
+    compare.add_argument(
+        "--seeds",
+        action="store_true",
+        help="after `dvc exp run --queue -S seed=0,1,2`: mean ± std over seeds per algorithm and suite",
+    )
     compare.set_defaults(run=_compare)
 
     args = parser.parse_args(argv)

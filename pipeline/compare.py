@@ -50,27 +50,71 @@ def _runs(node) -> Iterator[dict]:
                 yield from _runs(node[key])
 
 
-def runs_by_algo(document) -> dict[str, tuple[str, dict[str, dict], dict]]:
-    """Algorithm -> (experiment name, curriculum -> its evaluation metrics, its params)."""
-    chosen: dict[str, tuple[str, dict[str, dict], dict]] = {}
+def evaluated_runs(document) -> list[tuple[str, dict[str, dict], dict]]:
+    """Every run with evaluation metrics: (experiment name, curriculum -> its metrics, its params)."""
+    found = []
     for run in _runs(document):
         data = run["data"]
         params = ((data.get("params") or {}).get("params.yaml") or {}).get("data") or {}
-        algo = params.get("algo")
         evaluations = {
             file[len(METRICS_PREFIX) : -len(METRICS_SUFFIX)]: (entry or {}).get("data")
             for file, entry in (data.get("metrics") or {}).items()
             if file.startswith(METRICS_PREFIX) and file.endswith(METRICS_SUFFIX)
         }
         evaluations = {c: m for c, m in evaluations.items() if m}
-        if algo in ALGOS and evaluations and algo not in chosen:
-            chosen[algo] = (run.get("name") or run.get("rev") or "?", evaluations, params)
-    if not chosen:
+        if params.get("algo") in ALGOS and evaluations:
+            found.append((run.get("name") or run.get("rev") or "?", evaluations, params))
+    if not found:
         raise CompareError(
             "no experiment in the document has evaluation metrics (reports/eval/<curriculum>/metrics.json): "
             "run `dvc repro` or `dvc exp run` first"
         )
+    return found
+
+
+def runs_by_algo(document) -> dict[str, tuple[str, dict[str, dict], dict]]:
+    """Algorithm -> its first evaluated run: (experiment name, curriculum -> metrics, params)."""
+    chosen: dict[str, tuple[str, dict[str, dict], dict]] = {}
+    for run in evaluated_runs(document):
+        chosen.setdefault(run[2]["algo"], run)
     return chosen
+
+
+def seeds_markdown(document) -> str:
+    """Per algorithm, curriculum and suite: mean ± standard deviation over the runs' seeds.
+
+    For ``dvc exp run --queue -S seed=0,1,2``: each seed is a whole pipeline (data, encoders,
+    agents), so the spread is that of the entire method. A seed met twice counts once (the first run).
+    """
+    by_algo: dict[str, dict[int, dict[str, dict]]] = {}
+    for _, evaluations, params in evaluated_runs(document):
+        by_algo.setdefault(params["algo"], {}).setdefault(params.get("seed"), evaluations)
+    lines = [
+        "Mean ± standard deviation (population) over seeds of each suite's success rate and paper reward.",
+        "",
+        "| algo | curriculum | suite | seeds | success | reward |",
+        "|---|---|---|---|---:|---:|",
+    ]
+    for algo in (a for a in ALGOS if a in by_algo):
+        seeds = by_algo[algo]
+        curricula = list(dict.fromkeys(c for evaluations in seeds.values() for c in evaluations))
+        for curriculum in curricula:
+            suites = list(dict.fromkeys(s for e in seeds.values() for s in e.get(curriculum, {})))
+            for name in suites:
+                values = {seed: e[curriculum][name] for seed, e in seeds.items() if name in e.get(curriculum, {})}
+                success = [v["success_rate"] for v in values.values()]
+                reward = [v["reward"] for v in values.values()]
+                lines.append(
+                    f"| {algo} | {curriculum} | {name} | {', '.join(map(str, values))} | "
+                    f"{_mean_std(success, percent=True)} | {_mean_std(reward)} |"
+                )
+    return "\n".join(lines)
+
+
+def _mean_std(values: list[float], percent: bool = False) -> str:
+    mean = sum(values) / len(values)
+    std = (sum((v - mean) ** 2 for v in values) / len(values)) ** 0.5
+    return f"{mean:.0%} ± {std:.0%}" if percent else f"{mean:.1f} ± {std:.1f}"
 
 
 def _cell(entry: dict | None) -> str:

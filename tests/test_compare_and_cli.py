@@ -3,7 +3,7 @@ import json
 import pytest
 
 from pipeline.cli import main
-from pipeline.compare import CompareError, comparison_markdown, runs_by_algo
+from pipeline.compare import CompareError, comparison_markdown, runs_by_algo, seeds_markdown
 
 
 def metrics(reward: float, success: float, paper: float) -> dict:
@@ -72,6 +72,17 @@ def test_comparison_tables_put_sac_ppo_ddpg_side_by_side_with_the_paper():
     assert "150.0 (90%) | 183.2" in average
     seen = markdown.split("Seen paths")[1]
     assert "ఎగువ కేంద్రం, మధ్య కేంద్రం, దిగువ కేంద్రం" in seen  # training path 1 in Telugu
+
+
+def test_results_across_seeds_are_summarized_as_mean_and_std():
+    seeded = [
+        run(f"exp-seed{seed}", "sac", reward, success) for seed, reward, success in [(0, 100.0, 0.8), (1, 200.0, 1.0)]
+    ]
+    for seed, entry in enumerate(seeded):
+        entry["data"]["params"]["params.yaml"]["data"]["seed"] = seed
+    markdown = seeds_markdown(seeded)
+    row = next(line for line in markdown.splitlines() if "| unseen_telugu |" in line)
+    assert row == "| sac | telugu | unseen_telugu | 0, 1 | 90% ± 10% | 150.0 ± 50.0 |"
 
 
 def test_a_document_without_evaluations_is_a_clear_error():

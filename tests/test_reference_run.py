@@ -1,0 +1,74 @@
+"""The committed reference run: its metrics files have the schema the stages write, and the
+README's results table quotes them exactly (values are not checked: they are what the run gave)."""
+
+import json
+import re
+
+import pytest
+from conftest import ROOT
+
+from pipeline.evaluation import SUMMARY_KEYS
+from pipeline.params import load_params
+from pipeline.suites import SEEN
+
+PARAMS = load_params(ROOT / "params.yaml")
+RESULTS_TABLE = re.compile(r"<!-- reference-run -->\n(.*?)<!-- /reference-run -->", re.S)
+
+
+def read(path: str) -> dict:
+    return json.loads((ROOT / path).read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("curriculum", list(PARAMS.curricula))
+def test_evaluation_metrics_have_the_evaluate_stages_schema(curriculum):
+    metrics = read(f"reports/eval/{curriculum}/metrics.json")
+    assert list(metrics) == [SEEN, *PARAMS.evaluate.suites[curriculum]]
+    for entry in metrics.values():
+        assert set(entry) == {*SUMMARY_KEYS, "paper_reward", "paths"}
+        assert all(isinstance(entry[key], int | float) for key in SUMMARY_KEYS)
+        assert 0 <= entry["success_rate"] <= 1 and 0 <= entry["completion"] <= 1
+        assert entry["episodes"] == PARAMS.evaluate.episodes * len(entry["paths"])
+        for path in entry["paths"].values():
+            assert set(path) == {"reward", "success_rate"}
+
+
+@pytest.mark.parametrize("curriculum", list(PARAMS.curricula))
+def test_training_metrics_have_the_train_agent_stages_schema(curriculum):
+    metrics = read(f"reports/training/{curriculum}/metrics.json")
+    assert set(metrics["eval"]) == {"mean_reward", "success_rate", "completion", "mean_length"}
+    assert metrics["step"] > 0
+    curve = (ROOT / f"reports/training/{curriculum}/plots/metrics/eval/success_rate.tsv").read_text().splitlines()
+    assert curve[0] == "step\tsuccess_rate" and len(curve) > 2  # the committed learning curve
+
+
+def test_encoder_and_embedding_metrics_have_their_schema():
+    assert {"pair_accuracy", "pair_roc_auc", "retrieval_top1", "cross_language_agreement"} <= set(
+        read("reports/embeddings/metrics.json")
+    )
+    assert "best_validation_loss" in read("reports/encoders/metrics.json")
+
+
+def readme_rows() -> list[list[str]]:
+    match = RESULTS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
+    assert match, "README.md has no <!-- reference-run --> table"
+    rows = [line.strip("|").split("|") for line in match.group(1).strip().splitlines()[2:]]
+    return [[cell.strip() for cell in row] for row in rows]
+
+
+def test_the_readme_quotes_the_committed_metrics():
+    rows = readme_rows()
+    expected = []
+    for curriculum in PARAMS.curricula:
+        for name, entry in read(f"reports/eval/{curriculum}/metrics.json").items():
+            paper = "–" if entry["paper_reward"] is None else f"{entry['paper_reward']:g}"
+            expected.append(
+                [
+                    curriculum,
+                    name,
+                    f"{entry['success_rate']:.0%}",
+                    f"{entry['completion']:.0%}",
+                    f"{entry['reward']:.1f}",
+                    paper,
+                ]
+            )
+    assert [row[:6] for row in rows] == expected

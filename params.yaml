@@ -49,18 +49,18 @@ curricula:               # the paper's two experiments
   multi: {languages: [en, te, ta, ml]}   # the 36 paths in four languages
 
 training:
-  eval_every: 5000       # env steps between evaluations on the curriculum's paths
-  eval_episodes: 9       # deterministic episodes per evaluation, seeds disjoint from training
+  eval_every: 10000      # env steps between evaluations on the curriculum's paths
+  eval_episodes: 18      # deterministic episodes per evaluation, seeds disjoint from training
   checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
-  shaping: 0.0           # training reward only: + this much per world unit flown along the path (0: paper reward)
+  shaping: 10.0          # training reward only: + this much per world unit flown along the path (0: paper reward)
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the Stable-Baselines3 class as keyword arguments). Steps are sized for the 2-core machine; the
 # paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
 sac:
-  steps: {telugu: 20000, multi: 20000}
+  steps: {telugu: 200000, multi: 250000}
   n_envs: 1
-  net_arch: [400, 300]
+  net_arch: [256, 256]      # Zoo: [400, 300]; [256, 256] as in the SPEC section 8 stand-in
   hyperparameters:
     learning_rate: 7.3e-4   # Zoo: linear schedule from 7.3e-4; constant here
     buffer_size: 1000000
@@ -70,10 +70,10 @@ sac:
     tau: 0.01
     train_freq: 1
     gradient_steps: 1
-    learning_starts: 10000
+    learning_starts: 5000   # Zoo: 10000
 
 ppo:
-  steps: {telugu: 100000, multi: 100000}
+  steps: {telugu: 500000, multi: 500000}
   n_envs: 16
   net_arch: [64, 64]
   hyperparameters:
@@ -85,7 +85,7 @@ ppo:
     ent_coef: 0.01
 
 ddpg:
-  steps: {telugu: 20000, multi: 20000}
+  steps: {telugu: 200000, multi: 250000}
   n_envs: 1
   net_arch: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)

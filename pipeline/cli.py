@@ -31,11 +31,15 @@ def _fly(args: argparse.Namespace) -> int:
     from pipeline.lexicon import default_lexicon
 
     path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
-    from pipeline.agents import load_agent
+    from pipeline.agents import AgentNotFoundError, load_agent
     from pipeline.flight import flight_images, fly, write_gif
+    from pipeline.guidance import EncoderMismatchError
     from pipeline.stages import paths
 
-    model, record, guidance = load_agent(paths.AGENTS / args.curriculum, paths.ENCODERS)
+    try:
+        model, record, guidance = load_agent(paths.AGENTS / args.curriculum, paths.ENCODERS)
+    except (AgentNotFoundError, EncoderMismatchError) as error:
+        return _error(error)
     print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
 
     def reached(step: int, waypoint) -> None:
@@ -54,15 +58,24 @@ def _fly(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     import json
 
-    from pipeline.compare import comparison_markdown, exp_show_document, seeds_markdown
+    from pipeline.compare import CompareError, comparison_markdown, exp_show_document, seeds_markdown
 
-    if args.input is None:
-        document = exp_show_document()
-    else:
-        with open(args.input, encoding="utf-8") as f:
-            document = json.load(f)
-    print(seeds_markdown(document) if args.seeds else comparison_markdown(document))
+    try:
+        if args.input is None:
+            document = exp_show_document()
+        else:
+            with open(args.input, encoding="utf-8") as f:
+                document = json.load(f)
+        print(seeds_markdown(document) if args.seeds else comparison_markdown(document))
+    except CompareError as error:
+        return _error(error)
     return 0
+
+
+def _error(error: Exception) -> int:
+    """A user's mistake (bad instruction, missing agent, no experiments): its message, exit status 2."""
+    print(f"error: {error}", file=sys.stderr)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,12 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     compare.set_defaults(run=_compare)
 
     args = parser.parse_args(argv)
-    from pipeline.agents import AgentNotFoundError
-    from pipeline.compare import CompareError
-    from pipeline.guidance import EncoderMismatchError
-
     try:
         return args.run(args)
-    except (InstructionError, AgentNotFoundError, EncoderMismatchError, CompareError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    except InstructionError as error:
+        return _error(error)

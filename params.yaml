@@ -53,6 +53,7 @@ training:
   eval_episodes: 18      # deterministic episodes per evaluation, seeds disjoint from training
   checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
   shaping: 10.0          # training reward only: + this much per world unit flown along the path (0: paper reward)
+  landing_shaping: 0.0   # training reward only: + this much per world unit the final approach nears the pad's center line
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the Stable-Baselines3 class as keyword arguments). Steps are sized for the 2-core machine; the

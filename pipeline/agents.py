@@ -10,6 +10,7 @@ from pathlib import Path as FilePath
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3 import DDPG, PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
@@ -28,6 +29,10 @@ assert tuple(ALGORITHMS) == ALGOS
 # Set by this module, not by params: the rest of a class's keyword arguments may be given.
 RESERVED_HYPERPARAMETERS = {"policy", "env", "seed", "policy_kwargs", "action_noise", "verbose", "_init_setup_model"}
 EVAL_SEED_OFFSET = 10_000_000  # evaluation episodes use seeds from here: disjoint from training's
+# Agents train and fly on one torch thread: their networks are too small to gain much from more,
+# results do not depend on the core count, and two queued experiments (`dvc queue start -j 2`)
+# share a 2-core machine without oversubscribing it.
+AGENT_TORCH_THREADS = 1
 
 
 def algorithm(name: str) -> type[BaseAlgorithm]:
@@ -46,15 +51,17 @@ def check_hyperparameters(name: str, settings: AlgoParams) -> None:
         )
 
 
-def monitored_env(languages: Sequence[str], shaping: float = 0.0) -> gym.Env:
+def monitored_env(languages: Sequence[str], shaping: float = 0.0, landing_shaping: float = 0.0) -> gym.Env:
     """The rendering env on the training paths in ``languages``, with SB3's episode Monitor.
 
-    With ``shaping`` > 0 the agent is trained on the shaped reward (``pipeline.shaping``); the
-    Monitor, inside the shaping, still records the paper's reward.
+    With ``shaping`` or ``landing_shaping`` > 0 the agent is trained on the shaped reward
+    (``pipeline.shaping``); the Monitor, inside the shaping, still records the paper's reward.
     """
     env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
     env = Monitor(env, info_keywords=("is_success",))
-    return ProgressShaping(env, shaping) if shaping > 0 else env
+    if shaping > 0 or landing_shaping > 0:
+        return ProgressShaping(env, shaping, landing_shaping)
+    return env
 
 
 def make_guided_env(languages: Sequence[str], guidance: Guidance) -> gym.Env:
@@ -63,10 +70,17 @@ def make_guided_env(languages: Sequence[str], guidance: Guidance) -> gym.Env:
 
 
 def make_training_env(
-    languages: Sequence[str], n_envs: int, guidance: Guidance, seed: int, shaping: float = 0.0
+    languages: Sequence[str],
+    n_envs: int,
+    guidance: Guidance,
+    seed: int,
+    shaping: float = 0.0,
+    landing_shaping: float = 0.0,
 ) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
-    venv = DummyVecEnv([lambda: FrameObservation(monitored_env(languages, shaping), guidance.phrase_index)] * n_envs)
+    venv = DummyVecEnv(
+        [lambda: FrameObservation(monitored_env(languages, shaping, landing_shaping), guidance.phrase_index)] * n_envs
+    )
     venv.seed(seed)
     return GuidanceVecEnv(venv, guidance)
 
@@ -220,9 +234,18 @@ class AgentNotFoundError(FileNotFoundError):
     """No trained agent where one was expected."""
 
 
+def use_agent_threads() -> None:
+    """Agents train and fly on one torch thread (``AGENT_TORCH_THREADS``)."""
+    torch.set_num_threads(AGENT_TORCH_THREADS)
+
+
 def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, dict, Guidance]:
     """A trained agent (``train_agent``'s output folder): the SB3 model, its record, and the
-    guidance built from the very encoders it was trained with (checked by checksum)."""
+    guidance built from the very encoders it was trained with (checked by checksum).
+
+    It also puts torch on the agents' one thread, as in training, so that a flight re-flown from
+    its seed (``fly``, the report's GIFs) is the very one that was evaluated."""
+    use_agent_threads()
     folder = FilePath(folder)
     model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
     if not model_file.exists() or not record_file.exists():

@@ -99,6 +99,9 @@ class TrainingParams:
     shaping: float = 0.0
     """Training reward only: the paper's plus this much per world unit of progress along the path
     (``pipeline.shaping``); 0 trains on the paper's reward."""
+    landing_shaping: float = 0.0
+    """Training reward only: once the pad is the target, this much per world unit of the final
+    approach's distance from the pad's center line (``pipeline.shaping``); 0: no such term."""
 
 
 @dataclass(frozen=True)
@@ -213,7 +216,9 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             )
         curricula[str(name)] = languages_of
     algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
-    training = _Section(document, "training", ("eval_every", "eval_episodes", "checkpoint_every", "shaping"))
+    training = _Section(
+        document, "training", ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping")
+    )
 
     evaluate = _Section(document, "evaluate", ("episodes", "suites"))
     episodes = evaluate.integer("episodes", 1)
@@ -268,6 +273,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             eval_episodes=training.integer("eval_episodes", 1),
             checkpoint_every=training.integer("checkpoint_every", 1),
             shaping=training.number("shaping"),
+            landing_shaping=training.number("landing_shaping"),
         ),
         evaluate=EvaluateParams(episodes=episodes, suites=suites),
     )

@@ -8,42 +8,64 @@ is worth ``coef``, flying back costs as much, and the sum over an episode telesc
 times the distance covered, so no loop pays. As in Gymnasium's own LunarLander shaping the
 difference is undiscounted and the potential is not reset at the episode's end.
 
-It is chosen in ``params.yaml`` (``training.shaping``; 0 keeps the paper's reward) and applies to
-training only: evaluation, Monitor's episode rewards and every report use the paper's reward.
+A second, optional term aims the final approach: once the pad is the target, the potential also
+falls by ``landing`` per world unit the lander is off the pad's center line, fading in over the
+last half region height above the pad (``LANDING_BAND``). A landing holds only with both legs
+between the flags (the body within about 1.2 units of the center), and the paper's reward says so
+only at the end, with +200 or nothing; this term gives the approach a slope towards the middle. It
+is zero higher up, so reaching a waypoint in the middle row does not change the potential.
+
+Both are chosen in ``params.yaml`` (``training.shaping``, ``training.landing_shaping``; 0 and 0
+keep the paper's reward) and apply to training only: evaluation, Monitor's episode rewards and
+every report use the paper's reward.
 """
 
 from __future__ import annotations
 
 import gymnasium as gym
 
+from pipeline.regions import LANDED_Y, PAD_X, REGION_H
+
+LANDING_BAND = REGION_H / 2  # height above the landed position over which the landing term fades in
+
 
 class ProgressShaping(gym.Wrapper):
-    """Adds ``coef`` per world unit of progress along the path to a ``GuidedLunarLander``'s reward.
+    """Adds ``coef`` per world unit of progress along the path to a ``GuidedLunarLander``'s reward,
+    and, with ``landing`` > 0, ``landing`` per world unit the final approach comes closer to the
+    pad's center line.
 
     The shaping term of each step is in ``info["shaping"]``.
     """
 
-    def __init__(self, env: gym.Env, coef: float) -> None:
+    def __init__(self, env: gym.Env, coef: float, landing: float = 0.0) -> None:
         super().__init__(env)
-        if coef < 0:
-            raise ValueError(f"coef must be >= 0, not {coef}")
+        for name, value in (("coef", coef), ("landing", landing)):
+            if value < 0:
+                raise ValueError(f"{name} must be >= 0, not {value}")
         self.coef = coef
+        self.landing = landing
         self._potential = 0.0
 
-    def _phi(self) -> float:
+    def potential(self) -> float:
+        """The potential of the lander's current state (already scaled by the coefficients)."""
         lander = self.env.unwrapped
         x, y = lander.lander.position
-        return -lander.progress.remaining_distance(x, y)
+        progress = lander.progress
+        potential = -self.coef * progress.remaining_distance(x, y)
+        if self.landing and progress.ready_to_land:
+            nearness = min(1.0, max(0.0, 1.0 - (y - LANDED_Y) / LANDING_BAND))
+            potential -= self.landing * abs(x - PAD_X) * nearness
+        return potential
 
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
-        self._potential = self._phi()
+        self._potential = self.potential()
         return observation, info
 
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
-        potential = self._phi()
-        shaping = self.coef * (potential - self._potential)
+        potential = self.potential()
+        shaping = potential - self._potential
         self._potential = potential
         info["shaping"] = shaping
         return observation, reward + shaping, terminated, truncated, info

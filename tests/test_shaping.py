@@ -10,7 +10,7 @@ from pipeline.lexicon import default_lexicon
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import LANDED_Y, PAD_X, region_center
 from pipeline.reward import PathProgress
-from pipeline.shaping import ProgressShaping
+from pipeline.shaping import LANDING_BAND, ProgressShaping
 
 LEXICON = default_lexicon()
 PATH = LEXICON.parse("top center, top right, middle right, bottom center")
@@ -85,3 +85,37 @@ def test_the_monitor_records_the_papers_reward_under_shaping(guidance):
 def test_negative_coefficients_are_refused():
     with pytest.raises(ValueError, match="coef"):
         ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=-1.0)
+
+
+def test_landing_term_slopes_the_final_approach_towards_the_pads_center():
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=0.0, landing=20.0)
+    env.reset(seed=0, options={"instruction": PATH})
+    lander = env.unwrapped
+
+    def potential_at(x, y):
+        lander.lander.position = (x, y)
+        return env.potential()
+
+    assert potential_at(PAD_X + 2.0, LANDED_Y) == 0.0  # the pad is not the target yet
+    for region in ("top right", "middle right"):
+        assert lander.progress.update(region)
+    assert lander.progress.ready_to_land
+    assert potential_at(PAD_X, LANDED_Y) == 0.0
+    assert potential_at(PAD_X + 2.0, LANDED_Y) == pytest.approx(-40.0)
+    assert potential_at(PAD_X - 2.0, LANDED_Y) == pytest.approx(-40.0)
+    assert potential_at(PAD_X + 2.0, LANDED_Y + LANDING_BAND / 2) == pytest.approx(-20.0)
+    assert potential_at(PAD_X + 2.0, LANDED_Y + LANDING_BAND) == 0.0  # zero higher up: no jump mid-path
+
+
+def test_landing_term_telescopes_over_an_episode():
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=20.0)
+    env.reset(seed=0, options={"instruction": PATH})
+    first = env.potential()
+    rewards, shaping, paper, info = fly_pilot(env)
+    assert info["is_success"]
+    assert sum(shaping) == pytest.approx(env.potential() - first, rel=1e-6)
+
+
+def test_shaping_coefficients_must_not_be_negative():
+    with pytest.raises(ValueError, match="landing must be >= 0"):
+        ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=-1.0)

@@ -32,6 +32,7 @@ from pipeline.agents import (
     make_model,
     make_training_env,
     resume,
+    use_agent_threads,
 )
 from pipeline.guidance import Guidance
 from pipeline.machine import machine_description
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     if len(argv) != 1 or argv[0] not in params.curricula:
         raise ParamsError(f"usage: train_agent <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
     curriculum = argv[0]
+    use_agent_threads()
     settings = params.algos[params.algo]
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]
@@ -56,10 +58,14 @@ def main(argv: list[str] | None = None) -> None:
             shutil.rmtree(folder)
     out.mkdir(parents=True)
 
-    env = make_training_env(languages, settings.n_envs, guidance, params.seed, params.training.shaping)
+    training = params.training
+    env = make_training_env(
+        languages, settings.n_envs, guidance, params.seed, training.shaping, training.landing_shaping
+    )
     run = {
         "algo": params.algo,
-        "shaping": params.training.shaping,
+        "shaping": training.shaping,
+        "landing_shaping": training.landing_shaping,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }

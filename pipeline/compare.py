@@ -36,12 +36,19 @@ def exp_show_document() -> list:
     return json.loads(done.stdout)
 
 
+# `dvc exp show` lists queued, running and failed experiments too, with the baseline's metrics files.
+UNFINISHED_STATES = {"queued", "running", "failed"}
+
+
 def _runs(node) -> Iterator[dict]:
-    """Every ``{"rev", "name", "data": {"params", "metrics"}}`` entry, depth first, in document order."""
+    """Every finished ``{"rev", "name", "data": {"params", "metrics"}}`` entry, depth first, in
+    document order."""
     if isinstance(node, list):
         for item in node:
             yield from _runs(item)
     elif isinstance(node, dict):
+        if (node.get("executor") or {}).get("state") in UNFINISHED_STATES:
+            return
         data = node.get("data")
         if isinstance(data, dict) and "params" in data:
             yield node

@@ -60,6 +60,21 @@ def test_the_first_run_per_algorithm_is_chosen():
     }
 
 
+def test_queued_running_and_failed_experiments_are_skipped():
+    # They carry the baseline's committed metrics files, which are not theirs.
+    document = [
+        {
+            **run("main", "sac", 140.0, 0.8),
+            "experiments": [
+                {"revs": [run(f"exp-{state}", "ddpg", 1.0, 1.0)], "executor": {"state": state}, "name": f"exp-{state}"}
+                for state in ("queued", "running", "failed")
+            ]
+            + [{"revs": [run("exp-done", "ddpg", -200.0, 0.0)], "executor": {"state": "success"}, "name": "exp-done"}],
+        },
+    ]
+    assert runs_by_algo(document)["ddpg"][0] == "exp-done"
+
+
 def test_comparison_tables_put_sac_ppo_ddpg_side_by_side_with_the_paper():
     markdown = comparison_markdown(DOCUMENT)
     assert "SAC ours | SAC paper | PPO ours | PPO paper | DDPG ours | DDPG paper" in markdown

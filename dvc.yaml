@@ -18,6 +18,7 @@ stages:
       - pipeline/datasets.py
       - pipeline/data/lexicon.json
       - pipeline/data/suites.json
+      - pipeline/episodes.py
     params:
       - seed
       - collect.episodes
@@ -38,6 +39,8 @@ stages:
       - pipeline/params.py
       - pipeline/datasets.py
       - pipeline/data/lexicon.json
+      - pipeline/__init__.py
+      - pipeline/suites.py
       - data/raw/frames.parquet
     params:
       - seed
@@ -56,6 +59,9 @@ stages:
       - pipeline/lexicon.py
       - pipeline/params.py
       - pipeline/datasets.py
+      - pipeline/__init__.py
+      - pipeline/regions.py
+      - pipeline/suites.py
       - data/raw
       - data/pairs
     params:
@@ -71,10 +77,15 @@ stages:
     deps:
       - pipeline/stages/train_encoders.py
       - pipeline/stages/paths.py
+      - pipeline/machine.py
       - pipeline/encoders.py
       - pipeline/lexicon.py
       - pipeline/params.py
       - pipeline/datasets.py
+      - pipeline/__init__.py
+      - pipeline/regions.py
+      - pipeline/render.py
+      - pipeline/suites.py
       - data/raw
       - data/pairs
     params:
@@ -96,11 +107,17 @@ stages:
     deps:
       - pipeline/stages/embedding_report.py
       - pipeline/stages/paths.py
+      - pipeline/machine.py
       - pipeline/encoders.py
       - pipeline/fonts.py
       - pipeline/lexicon.py
       - pipeline/params.py
       - pipeline/datasets.py
+      - pipeline/__init__.py
+      - pipeline/plots.py
+      - pipeline/regions.py
+      - pipeline/render.py
+      - pipeline/suites.py
       - data/raw
       - data/pairs
       - models/encoders
@@ -133,6 +150,7 @@ stages:
       - pipeline/params.py
       - pipeline/data/lexicon.json
       - pipeline/data/suites.json
+      - pipeline/__init__.py
       - models/encoders
     params:
       - seed
@@ -157,6 +175,7 @@ stages:
       - pipeline/stages/paths.py
       - pipeline/evaluation.py
       - pipeline/agents.py
+      - pipeline/machine.py
       - pipeline/shaping.py
       - pipeline/guidance.py
       - pipeline/episodes.py
@@ -172,6 +191,7 @@ stages:
       - pipeline/datasets.py
       - pipeline/data/lexicon.json
       - pipeline/data/suites.json
+      - pipeline/__init__.py
       - models/encoders
       - models/agents/${item.curriculum}
     params:
@@ -194,6 +214,7 @@ stages:
       - pipeline/fonts.py
       - pipeline/evaluation.py
       - pipeline/agents.py
+      - pipeline/machine.py
       - pipeline/shaping.py
       - pipeline/guidance.py
       - pipeline/episodes.py
@@ -208,6 +229,8 @@ stages:
       - pipeline/datasets.py
       - pipeline/data/lexicon.json
       - pipeline/data/suites.json
+      - pipeline/__init__.py
+      - pipeline/pilot.py
       - models/encoders
       - models/agents
       - reports/eval

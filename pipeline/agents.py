@@ -10,7 +10,6 @@ from pathlib import Path as FilePath
 
 import gymnasium as gym
 import numpy as np
-import torch
 from stable_baselines3 import DDPG, PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
@@ -21,6 +20,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.episodes import run_episode
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
+from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, PARAMS_FILE, AlgoParams, ParamsError
 from pipeline.shaping import ProgressShaping
 
@@ -29,10 +29,6 @@ assert tuple(ALGORITHMS) == ALGOS
 # Set by this module, not by params: the rest of a class's keyword arguments may be given.
 RESERVED_HYPERPARAMETERS = {"policy", "env", "seed", "policy_kwargs", "action_noise", "verbose", "_init_setup_model"}
 EVAL_SEED_OFFSET = 10_000_000  # evaluation episodes use seeds from here: disjoint from training's
-# Agents train and fly on one torch thread: their networks are too small to gain much from more,
-# results do not depend on the core count, and two queued experiments (`dvc queue start -j 2`)
-# share a 2-core machine without oversubscribing it.
-AGENT_TORCH_THREADS = 1
 
 
 def algorithm(name: str) -> type[BaseAlgorithm]:
@@ -234,18 +230,13 @@ class AgentNotFoundError(FileNotFoundError):
     """No trained agent where one was expected."""
 
 
-def use_agent_threads() -> None:
-    """Agents train and fly on one torch thread (``AGENT_TORCH_THREADS``)."""
-    torch.set_num_threads(AGENT_TORCH_THREADS)
-
-
 def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, dict, Guidance]:
     """A trained agent (``train_agent``'s output folder): the SB3 model, its record, and the
     guidance built from the very encoders it was trained with (checked by checksum).
 
-    It also puts torch on the agents' one thread, as in training, so that a flight re-flown from
-    its seed (``fly``, the report's GIFs) is the very one that was evaluated."""
-    use_agent_threads()
+    It also puts torch on the stages' threads (``pipeline.machine``), as in training, so that a
+    flight re-flown from its seed (``fly``, the report's GIFs) is the very one that was evaluated."""
+    use_torch_threads()
     folder = FilePath(folder)
     model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
     if not model_file.exists() or not record_file.exists():

@@ -1,9 +1,15 @@
-"""What machine a measurement ran on: named in every benchmark table and agent record."""
+"""What machine a measurement ran on (named in every benchmark table and agent record), and the
+torch threads every stage runs on."""
 
 from __future__ import annotations
 
 import os
 import platform
+
+# Every stage that runs torch uses one thread: the networks are small enough to gain little from
+# more, the numbers then depend on the seed and not on the core count (or OMP_NUM_THREADS), and two
+# queued experiments (`dvc queue start -j 2`) share a 2-core machine without oversubscribing it.
+TORCH_THREADS = 1
 
 
 def machine_description() -> str:
@@ -15,3 +21,10 @@ def machine_description() -> str:
     except (OSError, StopIteration):
         pass
     return f"{model}, {os.cpu_count()} cores, {platform.python_implementation()} {platform.python_version()}"
+
+
+def use_torch_threads() -> None:
+    """Put torch on ``TORCH_THREADS`` intra-op threads."""
+    import torch  # here, so that reading the machine's description does not load torch
+
+    torch.set_num_threads(TORCH_THREADS)

@@ -27,6 +27,7 @@ from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, load_frames, read_tab
 from pipeline.encoders import BimodalEncoder
 from pipeline.fonts import font_file
 from pipeline.lexicon import default_lexicon
+from pipeline.machine import use_torch_threads
 from pipeline.params import load_params
 from pipeline.plots import save_figure
 from pipeline.regions import REGIONS
@@ -172,6 +173,7 @@ def table_2(model: BimodalEncoder) -> pd.DataFrame:
 
 def main() -> None:
     params = load_params()
+    use_torch_threads()
     frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
     pairs = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
     model = BimodalEncoder.load(paths.ENCODERS)

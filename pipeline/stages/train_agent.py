@@ -32,10 +32,9 @@ from pipeline.agents import (
     make_model,
     make_training_env,
     resume,
-    use_agent_threads,
 )
 from pipeline.guidance import Guidance
-from pipeline.machine import machine_description
+from pipeline.machine import machine_description, use_torch_threads
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
 from pipeline.stages import paths
 
@@ -46,7 +45,7 @@ def main(argv: list[str] | None = None) -> None:
     if len(argv) != 1 or argv[0] not in params.curricula:
         raise ParamsError(f"usage: train_agent <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
     curriculum = argv[0]
-    use_agent_threads()
+    use_torch_threads()
     settings = params.algos[params.algo]
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]

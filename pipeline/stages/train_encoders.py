@@ -24,6 +24,7 @@ from tqdm import tqdm
 
 from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, load_frames, read_table
 from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, ImageEncoder
+from pipeline.machine import use_torch_threads
 from pipeline.params import EncodersParams, load_params
 from pipeline.stages import paths
 
@@ -124,6 +125,7 @@ def train(data: PairData, params: EncodersParams, seed: int, live: Live | None =
 
 def main() -> None:
     params = load_params()
+    use_torch_threads()
     frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
     pairs = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
     data = pair_data(pairs, frames, load_frames(frames, paths.RAW), encoder_config(params.encoders))

@@ -58,7 +58,13 @@ def _fly(args: argparse.Namespace) -> int:
 def _compare(args: argparse.Namespace) -> int:
     import json
 
-    from pipeline.compare import CompareError, comparison_markdown, exp_show_document, seeds_markdown
+    from pipeline.compare import (
+        CompareError,
+        averages_markdown,
+        comparison_markdown,
+        exp_show_document,
+        seeds_markdown,
+    )
 
     try:
         if args.input is None:
@@ -66,7 +72,10 @@ def _compare(args: argparse.Namespace) -> int:
         else:
             with open(args.input, encoding="utf-8") as f:
                 document = json.load(f)
-        print(seeds_markdown(document) if args.seeds else comparison_markdown(document))
+        if args.seeds:
+            print(seeds_markdown(document))
+        else:
+            print(averages_markdown(document) if args.averages else comparison_markdown(document))
     except CompareError as error:
         return _error(error)
     return 0
@@ -125,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
         "--seeds",
         action="store_true",
         help="after `dvc exp run --queue -S seed=0,1,2`: mean ± std over seeds per algorithm and suite",
+    )
+    compare.add_argument(
+        "--averages", action="store_true", help="one table of the suites' averages instead of one per suite"
     )
     compare.set_defaults(run=_compare)
 

@@ -134,6 +134,42 @@ def _paper(value) -> str:
     return "–" if value is None else f"{value:g}"
 
 
+def _columns_note(chosen: dict, algos: list[str]) -> str:
+    return (
+        "Reward is the paper's; ours: mean reward (success rate) over the evaluation episodes. Columns from: "
+        + ", ".join(f"{a.upper()} = `{chosen[a][0]}`" for a in algos)
+        + "."
+    )
+
+
+def _suites(chosen: dict, algos: list[str]) -> Iterator[tuple[str, str, dict[str, dict | None]]]:
+    """(curriculum, suite, algorithm -> that suite's metrics) in the runs' order."""
+    curricula = list(dict.fromkeys(c for a in algos for c in chosen[a][1]))
+    for curriculum in curricula:
+        suites = list(dict.fromkeys(s for a in algos for s in (chosen[a][1].get(curriculum) or {})))
+        for name in suites:
+            yield curriculum, name, {a: (chosen[a][1].get(curriculum) or {}).get(name) for a in algos}
+
+
+def _averages(per_algo: dict[str, dict | None]) -> str:
+    return " | ".join(f"{_cell(m)} | {_paper((m or {}).get('paper_reward'))}" for m in per_algo.values())
+
+
+def averages_markdown(document) -> str:
+    """One table: per curriculum and suite, each algorithm's average beside the paper's."""
+    chosen = runs_by_algo(document)
+    algos = [a for a in ALGOS if a in chosen]
+    lines = [
+        _columns_note(chosen, algos),
+        "",
+        "| curriculum | suite | " + " | ".join(f"{a.upper()} ours | {a.upper()} paper" for a in algos) + " |",
+        "|---|---|" + "---:|---:|" * len(algos),
+    ]
+    for curriculum, name, per_algo in _suites(chosen, algos):
+        lines.append(f"| {curriculum} | {name} | {_averages(per_algo)} |")
+    return "\n".join(lines)
+
+
 def comparison_markdown(document) -> str:
     """The Markdown tables: per curriculum and suite, each path and the suite's average."""
     chosen = runs_by_algo(document)
@@ -141,33 +177,23 @@ def comparison_markdown(document) -> str:
     lexicon = default_lexicon()
     header = "| # | path | " + " | ".join(f"{a.upper()} ours | {a.upper()} paper" for a in algos) + " |"
     rule = "|---:|---|" + "---:|---:|" * len(algos)
-    lines = [
-        "Reward is the paper's; ours: mean reward (success rate) over the evaluation episodes. Columns from: "
-        + ", ".join(f"{a.upper()} = `{chosen[a][0]}`" for a in algos)
-        + ".",
-        "",
-    ]
-    curricula = list(dict.fromkeys(c for a in algos for c in chosen[a][1]))
-    for curriculum in curricula:
-        suites = list(dict.fromkeys(s for a in algos for s in (chosen[a][1].get(curriculum) or {})))
-        for name in suites:
-            per_algo = {a: (chosen[a][1].get(curriculum) or {}).get(name) for a in algos}
-            lines += [f"### {curriculum}: {suite_title(name)}", "", header, rule]
-            if name == SEEN:
-                languages = chosen[algos[0]][2].get("curricula", {}).get(curriculum, {}).get("languages", [])
-                entries = seen_suite(languages, lexicon) if languages else []
-            else:
-                entries = suite(name, lexicon)
-            numbers = sorted({int(n) for m in per_algo.values() if m for n in m.get("paths", {})})
-            for number in numbers:
-                known = number <= len(entries)
-                text = entries[number - 1].path.instruction if known else f"path {number}"
-                paper = entries[number - 1].paper_reward if known else {}
-                cells = [
-                    f"{_cell((per_algo[a] or {}).get('paths', {}).get(str(number)))} | {_paper(paper.get(a))}"
-                    for a in algos
-                ]
-                lines.append(f"| {number} | {text} | " + " | ".join(cells) + " |")
-            averages = [f"{_cell(per_algo[a])} | {_paper((per_algo[a] or {}).get('paper_reward'))}" for a in algos]
-            lines += ["| | **average** | " + " | ".join(averages) + " |", ""]
+    lines = [_columns_note(chosen, algos), ""]
+    for curriculum, name, per_algo in _suites(chosen, algos):
+        lines += [f"### {curriculum}: {suite_title(name)}", "", header, rule]
+        if name == SEEN:
+            languages = chosen[algos[0]][2].get("curricula", {}).get(curriculum, {}).get("languages", [])
+            entries = seen_suite(languages, lexicon) if languages else []
+        else:
+            entries = suite(name, lexicon)
+        numbers = sorted({int(n) for m in per_algo.values() if m for n in m.get("paths", {})})
+        for number in numbers:
+            known = number <= len(entries)
+            text = entries[number - 1].path.instruction if known else f"path {number}"
+            paper = entries[number - 1].paper_reward if known else {}
+            cells = [
+                f"{_cell((per_algo[a] or {}).get('paths', {}).get(str(number)))} | {_paper(paper.get(a))}"
+                for a in algos
+            ]
+            lines.append(f"| {number} | {text} | " + " | ".join(cells) + " |")
+        lines += [f"| | **average** | {_averages(per_algo)} |", ""]
     return "\n".join(lines)

@@ -3,7 +3,7 @@ import json
 import pytest
 
 from pipeline.cli import main
-from pipeline.compare import CompareError, comparison_markdown, runs_by_algo, seeds_markdown
+from pipeline.compare import CompareError, averages_markdown, comparison_markdown, runs_by_algo, seeds_markdown
 
 
 def metrics(reward: float, success: float, paper: float) -> dict:
@@ -58,6 +58,15 @@ def test_the_first_run_per_algorithm_is_chosen():
         "ppo": "exp-ppo",
         "ddpg": "exp-ddpg",
     }
+
+
+def test_averages_table_has_one_row_per_curriculum_and_suite():
+    markdown = averages_markdown(DOCUMENT)
+    rows = [line for line in markdown.splitlines() if line.startswith("| telugu")]
+    assert rows == [
+        "| telugu | seen | 150.0 (90%) | 192.94 | -50.0 (10%) | 192.94 | -200.0 (0%) | 192.94 |",
+        "| telugu | unseen_telugu | 150.0 (90%) | 183.2 | -50.0 (10%) | 183.2 | -200.0 (0%) | 183.2 |",
+    ]
 
 
 def test_queued_running_and_failed_experiments_are_skipped():

@@ -7,8 +7,9 @@ import re
 import pytest
 from conftest import ROOT
 
+from pipeline.compare import averages_markdown, comparison_markdown, runs_by_algo
 from pipeline.evaluation import SUMMARY_KEYS
-from pipeline.params import load_params
+from pipeline.params import ALGOS, load_params
 from pipeline.suites import SEEN
 
 PARAMS = load_params(ROOT / "params.yaml")
@@ -72,3 +73,26 @@ def test_the_readme_quotes_the_committed_metrics():
                 ]
             )
     assert [row[:6] for row in rows] == expected
+
+
+EXPERIMENTS_FILE = ROOT / "reports/experiments.json"  # `dvc exp show --json` of the committed experiments
+EXPERIMENTS_TABLE = re.compile(r"<!-- experiments -->\n(.*?)<!-- /experiments -->", re.S)
+
+
+def experiments() -> list:
+    return json.loads(EXPERIMENTS_FILE.read_text(encoding="utf-8"))
+
+
+def test_the_committed_experiments_hold_sac_ppo_and_ddpg_and_sac_is_the_reference_run():
+    chosen = runs_by_algo(experiments())
+    assert set(chosen) == set(ALGOS)
+    for curriculum in PARAMS.curricula:
+        assert chosen["sac"][1][curriculum] == read(f"reports/eval/{curriculum}/metrics.json")
+
+
+def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
+    match = EXPERIMENTS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
+    assert match, "README.md has no <!-- experiments --> table"
+    assert match.group(1).strip() == averages_markdown(experiments()).strip()
+    page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
+    assert comparison_markdown(experiments()).strip() in page

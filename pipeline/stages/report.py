@@ -216,7 +216,8 @@ def main() -> None:
             "# Results",
             "",
             f"Written by the `report` stage of `dvc repro` (params.yaml: algo `{params.algo}`, seed {params.seed}, "
-            f"training reward shaping {params.training.shaping:g}, {params.evaluate.episodes} evaluation episodes "
+            f"training reward shaping {params.training.shaping:g} (progress) and "
+            f"{params.training.landing_shaping:g} (landing), {params.evaluate.episodes} evaluation episodes "
             f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
             "",
             "Rewards are the paper's reward (SPEC section 5, `pipeline/reward.py`), whatever the agent was "

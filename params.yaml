@@ -63,7 +63,7 @@ training:
 # the Stable-Baselines3 class as keyword arguments). Steps are sized for the 2-core machine; the
 # paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
 sac:
-  steps: {telugu: 200000, multi: 250000}
+  steps: {telugu: 150000, multi: 200000}  # the 200k/250k run: 100% training-path success by 110k / 100k
   n_envs: 1
   net_arch:                 # Zoo: [400, 300]; [256, 256] as in the SPEC section 8 stand-in
   - 256

@@ -209,7 +209,8 @@ def main() -> None:
     plot_similarity(similarity, out / "text_similarity.png")
 
     table = table_2(model).head(5)
-    table_md = table.to_markdown(index=False, floatfmt=".2f")
+    table = table.astype(object).where(table.notna(), None)  # None prints as missingval, NaN as "nan"
+    table_md = table.to_markdown(index=False, floatfmt=".2f", missingval="not given")
     (out / "table2.md").write_text(table_md + "\n", encoding="utf-8")
 
     retrieval = " | ".join(f"{lang} {value:.3f}" for lang, value in metrics["retrieval_top1"].items())

@@ -92,12 +92,21 @@ def seeds_markdown(document) -> str:
 
     For ``dvc exp run --queue -S seed=0,1,2``: each seed is a whole pipeline (data, encoders,
     agents), so the spread is that of the entire method. A seed met twice counts once (the first run).
+    Per algorithm, the first run's params are the reference: a run whose params differ in anything
+    but ``seed`` (other steps, shaping, ...) measures another setting and is left out, by name.
     """
     by_algo: dict[str, dict[int, dict[str, dict]]] = {}
-    for _, evaluations, params in evaluated_runs(document):
-        by_algo.setdefault(params["algo"], {}).setdefault(params.get("seed"), evaluations)
+    reference: dict[str, dict] = {}
+    left_out: list[str] = []
+    for name, evaluations, params in evaluated_runs(document):
+        algo, setting = params["algo"], {k: v for k, v in params.items() if k != "seed"}
+        if reference.setdefault(algo, setting) != setting:
+            left_out.append(f"`{name}`")
+            continue
+        by_algo.setdefault(algo, {}).setdefault(params.get("seed"), evaluations)
     lines = [
         "Mean ± standard deviation (population) over seeds of each suite's success rate and paper reward.",
+        *([f"Left out, their params differ in more than the seed: {', '.join(left_out)}."] if left_out else []),
         "",
         "| algo | curriculum | suite | seeds | success | reward |",
         "|---|---|---|---|---:|---:|",

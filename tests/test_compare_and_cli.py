@@ -109,6 +109,17 @@ def test_results_across_seeds_are_summarized_as_mean_and_std():
     assert row == "| sac | telugu | unseen_telugu | 0, 1 | 90% ± 10% | 150.0 ± 50.0 |"
 
 
+def test_seed_summary_leaves_out_runs_with_other_settings():
+    seeded = [run(f"exp-seed{seed}", "sac", 100.0 * (seed + 1), 1.0) for seed in range(3)]
+    for seed, entry in enumerate(seeded):
+        entry["data"]["params"]["params.yaml"]["data"]["seed"] = seed
+    seeded[2]["data"]["params"]["params.yaml"]["data"]["training"] = {"shaping": 0}
+    markdown = seeds_markdown(seeded)
+    row = next(line for line in markdown.splitlines() if "| unseen_telugu |" in line)
+    assert row == "| sac | telugu | unseen_telugu | 0, 1 | 100% ± 0% | 150.0 ± 50.0 |"
+    assert "Left out, their params differ in more than the seed: `exp-seed2`." in markdown
+
+
 def test_a_document_without_evaluations_is_a_clear_error():
     empty = [{"rev": "workspace", "name": None, "data": {"params": {}, "metrics": {}}}]
     with pytest.raises(CompareError, match="evaluation metrics"):

@@ -199,41 +199,63 @@ def _vec_stepper(venv, seed: int) -> Callable[[int], float]:
     return run
 
 
-def _sac_rate(env, steps: int, seed: int) -> float:
-    """Env steps/s of SB3's default SAC (MlpPolicy) once learning has started."""
+def _sac_stepper(env: gym.Env, seed: int) -> Callable[[int], float]:
+    """A function that trains SB3's default SAC (MlpPolicy) ``n`` more env steps and returns
+    env steps/s, every one with a gradient step: the 200 random steps before learning starts are
+    taken here."""
     from stable_baselines3 import SAC
 
-    warmup = 200
-    model = SAC("MlpPolicy", env, learning_starts=warmup, seed=seed, verbose=0)
-    model.learn(warmup + 50)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - start)
+    model = SAC("MlpPolicy", env, learning_starts=200, seed=seed, verbose=0)
+    model.learn(200)
+
+    def run(n: int) -> float:
+        start = time.perf_counter()
+        model.learn(n, reset_num_timesteps=False)
+        return n / (time.perf_counter() - start)
+
+    return run
 
 
-def bench_agents(steps: int = 2000, sac_steps: int = 600, n_envs: int = 8, encoders: str = "models/encoders") -> str:
-    """Guided observations (frame + CNN + text) and SAC training, beside the plain lander."""
+def bench_agents(
+    steps: int = 2000, sac_steps: int = 500, n_envs: int = 8, rounds: int = 3, encoders: str = "models/encoders"
+) -> str:
+    """Guided observations (frame + CNN + text) and SAC training, beside the plain lander.
+
+    On one torch thread, as ``train_agent`` trains (:func:`pipeline.machine.use_torch_threads`).
+    """
     import torch
 
     from pipeline.agents import make_training_env
     from pipeline.guidance import Guidance, GuidedObservation
+    from pipeline.machine import use_torch_threads
 
+    use_torch_threads()
     guidance = Guidance(_encoder_dir(encoders))
-    guided = GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
+
+    def guided_env() -> gym.Env:
+        return GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
+
     variants = {
         "LunarLanderContinuous-v3 (plain)": _stepper("LunarLanderContinuous-v3", None, 0),
-        "guided + embeddings, 1 env": _stepper_on(guided, 0),
+        "guided + embeddings, 1 env": _stepper_on(guided_env(), 0),
         f"guided + embeddings, {n_envs} envs (batched CNN)": _vec_stepper(
             make_training_env(["en", "te", "ta", "ml"], n_envs, guidance, 0), 0
         ),
     }
-    rates = measure(variants, steps, rounds=3)
+    rates = measure(variants, steps, rounds)
     plain = next(iter(rates.values()))
-    sac_plain = _sac_rate(gym.make("LunarLanderContinuous-v3"), sac_steps, 0)
-    sac_guided = _sac_rate(guided, sac_steps, 0)
+    sac = measure(
+        {
+            "plain": _sac_stepper(gym.make("LunarLanderContinuous-v3"), 0),
+            "guided": _sac_stepper(guided_env(), 0),
+        },
+        sac_steps,
+        rounds,
+    )
     lines = [
-        f"Machine: {machine_description()}; torch {torch.__version__} with {torch.get_num_threads()} threads; "
-        f"{steps} random-action steps per round (3 rounds, median), SAC: {sac_steps} steps after learning starts.",
+        f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
+        f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round, SAC {sac_steps} "
+        "training steps per round after 200 random ones.",
         "",
         "| variant | env steps/s | ratio to plain |",
         "|---|---:|---:|",
@@ -243,7 +265,8 @@ def bench_agents(steps: int = 2000, sac_steps: int = 600, n_envs: int = 8, encod
         "",
         "| SB3 SAC, default settings | env steps/s | ratio |",
         "|---|---:|---:|",
-        f"| on LunarLanderContinuous-v3 | {sac_plain:,.1f} | 1.00 |",
-        f"| on guided observations (frame + CNN every step) | {sac_guided:,.1f} | {sac_guided / sac_plain:.2f} |",
+        f"| on LunarLanderContinuous-v3 | {sac['plain']:,.1f} | 1.00 |",
+        f"| on guided observations (frame + CNN every step) | {sac['guided']:,.1f} | "
+        f"{sac['guided'] / sac['plain']:.2f} |",
     ]
     return "\n".join(lines)

@@ -16,7 +16,7 @@ def _bench(args: argparse.Namespace) -> int:
     elif args.what == "encoders":
         print(bench_encoders(seed=args.seed))
     else:
-        print(bench_agents(steps=args.steps))
+        print(bench_agents(steps=args.steps, rounds=args.rounds))
     return 0
 
 

@@ -5,9 +5,10 @@ import json
 import re
 
 import pytest
+import yaml
 from conftest import ROOT
 
-from pipeline.compare import averages_markdown, comparison_markdown, runs_by_algo
+from pipeline.compare import averages_markdown, comparison_markdown, evaluated_runs, runs_by_algo, seeds_markdown
 from pipeline.evaluation import SUMMARY_KEYS
 from pipeline.params import ALGOS, load_params
 from pipeline.suites import SEEN
@@ -96,3 +97,24 @@ def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
     assert match.group(1).strip() == averages_markdown(experiments()).strip()
     page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
     assert comparison_markdown(experiments()).strip() in page
+
+
+SEEDS_FILE = ROOT / "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
+SEEDS_TABLE = re.compile(r"<!-- seeds -->\n(.*?)<!-- /seeds -->", re.S)
+
+
+def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():
+    runs = evaluated_runs(json.loads(SEEDS_FILE.read_text(encoding="utf-8")))
+    committed = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
+    assert runs[0][2] == committed, "reports/seeds.json's first run is not the committed params.yaml"
+    for name, _, params in runs:
+        assert {**params, "seed": committed["seed"]} == committed, f"{name} differs in more than the seed"
+    assert len({params["seed"] for _, _, params in runs}) >= 2
+    for curriculum in PARAMS.curricula:
+        assert runs[0][1][curriculum] == read(f"reports/eval/{curriculum}/metrics.json")
+
+
+def test_the_readme_quotes_the_seed_summary():
+    match = SEEDS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
+    assert match, "README.md has no <!-- seeds --> table"
+    assert match.group(1).strip() == seeds_markdown(json.loads(SEEDS_FILE.read_text(encoding="utf-8"))).strip()

@@ -1,0 +1,19 @@
+"""The benchmarks run and report every variant (their numbers are measured, not tested)."""
+
+import re
+
+from pipeline.bench import bench_agents
+
+
+def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
+    table = bench_agents(steps=30, sac_steps=20, n_envs=2, rounds=1, encoders=str(tmp_path))
+    rows = {line.split("|")[1].strip(): line for line in table.splitlines() if line.startswith("| ")}
+    for name in [
+        "LunarLanderContinuous-v3 (plain)",
+        "guided + embeddings, 1 env",
+        "guided + embeddings, 2 envs (batched CNN)",
+        "on LunarLanderContinuous-v3",
+        "on guided observations (frame + CNN every step)",
+    ]:
+        assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
+    assert "1 thread(s), as training" in table

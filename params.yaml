@@ -9,27 +9,23 @@ collect:
   boundary_margin: 0.3   # world units (4.5 px) kept from region borders: no ambiguous labels
   routes:
     # the 9 training routes of paper Table 6
-  - top center, middle center, bottom center
-  - top center, top right, middle right, middle center, bottom center
-  - top center, top right, middle center, bottom center
-  - top center, top left, middle left, middle center, bottom center
-  - top center, middle left, bottom center
-  - top center, middle right, bottom center
-  - top center, top left, middle left, bottom center
-  - top center, top left, middle center, bottom center
-  - top center, top right, middle right, bottom center
-  - top center, top left, middle left, bottom left, bottom center
-  - top center, top right, middle right, bottom right, bottom center
-  - top center, middle left, bottom left, middle left, middle center, bottom 
-    center
-  - top center, middle right, bottom right, middle right, middle center, bottom 
-    center
+    - top center, middle center, bottom center
+    - top center, top right, middle right, middle center, bottom center
+    - top center, top right, middle center, bottom center
+    - top center, top left, middle left, middle center, bottom center
+    - top center, middle left, bottom center
+    - top center, middle right, bottom center
+    - top center, top left, middle left, bottom center
+    - top center, top left, middle center, bottom center
+    - top center, top right, middle right, bottom center
+    # tours through bottom left and bottom right, which no paper path visits
+    - top center, top left, middle left, bottom left, bottom center
+    - top center, top right, middle right, bottom right, bottom center
+    - top center, middle left, bottom left, middle left, middle center, bottom center
+    - top center, middle right, bottom right, middle right, middle center, bottom center
+
 pairs:
-  languages:
-  - en
-  - te
-  - ta
-  - ml
+  languages: [en, te, ta, ml]
   per_language: 876      # the paper's count: 3,504 pairs in all
   split: {train: 0.7, validation: 0.15, test: 0.15}
 
@@ -65,9 +61,7 @@ training:
 sac:
   steps: {telugu: 150000, multi: 200000}  # the 200k/250k run: 100% training-path success by 110k / 100k
   n_envs: 1
-  net_arch:                 # Zoo: [400, 300]; [256, 256] as in the SPEC section 8 stand-in
-  - 256
-  - 256
+  net_arch: [256, 256]      # Zoo: [400, 300]; [256, 256] as in the SPEC section 8 stand-in
   hyperparameters:
     learning_rate: 7.3e-4   # Zoo: linear schedule from 7.3e-4; constant here
     buffer_size: 1000000
@@ -82,9 +76,7 @@ sac:
 ppo:
   steps: {telugu: 500000, multi: 500000}
   n_envs: 16
-  net_arch:
-  - 64
-  - 64
+  net_arch: [64, 64]
   hyperparameters:
     n_steps: 1024
     batch_size: 64
@@ -96,9 +88,7 @@ ppo:
 ddpg:
   steps: {telugu: 200000, multi: 250000}
   n_envs: 1
-  net_arch:
-  - 400
-  - 300
+  net_arch: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
   hyperparameters:
     learning_rate: 1.0e-3
@@ -113,8 +103,5 @@ ddpg:
 evaluate:
   episodes: 10           # per path, deterministic actions, seeds disjoint from training
   suites:                # besides `seen` (the curriculum's training paths), always flown
-    telugu:                          # paper Table 3
-    - unseen_telugu
-    multi:                           # paper Tables 4 and 5
-    - mixed
-    - unseen_multi
+    telugu: [unseen_telugu]          # paper Table 3
+    multi: [mixed, unseen_multi]     # paper Tables 4 and 5

@@ -199,14 +199,16 @@ def _vec_stepper(venv, seed: int) -> Callable[[int], float]:
     return run
 
 
+SAC_LEARNING_STARTS = 200  # random steps before SAC's first gradient step, taken before timing
+
+
 def _sac_stepper(env: gym.Env, seed: int) -> Callable[[int], float]:
     """A function that trains SB3's default SAC (MlpPolicy) ``n`` more env steps and returns
-    env steps/s, every one with a gradient step: the 200 random steps before learning starts are
-    taken here."""
+    env steps/s, every one with a gradient step (the random steps are taken here)."""
     from stable_baselines3 import SAC
 
-    model = SAC("MlpPolicy", env, learning_starts=200, seed=seed, verbose=0)
-    model.learn(200)
+    model = SAC("MlpPolicy", env, learning_starts=SAC_LEARNING_STARTS, seed=seed, verbose=0)
+    model.learn(SAC_LEARNING_STARTS)
 
     def run(n: int) -> float:
         start = time.perf_counter()
@@ -255,7 +257,7 @@ def bench_agents(
     lines = [
         f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
         f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round, SAC {sac_steps} "
-        "training steps per round after 200 random ones.",
+        f"training steps per round after {SAC_LEARNING_STARTS} random ones.",
         "",
         "| variant | env steps/s | ratio to plain |",
         "|---|---:|---:|",

@@ -17,7 +17,7 @@ PARAMS = load_params(ROOT / "params.yaml")
 RESULTS_TABLE = re.compile(r"<!-- reference-run -->\n(.*?)<!-- /reference-run -->", re.S)
 
 
-def read(path: str) -> dict:
+def read(path: str) -> dict | list:
     return json.loads((ROOT / path).read_text(encoding="utf-8"))
 
 
@@ -76,12 +76,12 @@ def test_the_readme_quotes_the_committed_metrics():
     assert [row[:6] for row in rows] == expected
 
 
-EXPERIMENTS_FILE = ROOT / "reports/experiments.json"  # `dvc exp show --json` of the committed experiments
+EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the committed experiments
 EXPERIMENTS_TABLE = re.compile(r"<!-- experiments -->\n(.*?)<!-- /experiments -->", re.S)
 
 
 def experiments() -> list:
-    return json.loads(EXPERIMENTS_FILE.read_text(encoding="utf-8"))
+    return read(EXPERIMENTS_FILE)
 
 
 def test_the_committed_experiments_hold_sac_ppo_and_ddpg_and_sac_is_the_reference_run():
@@ -99,12 +99,12 @@ def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
     assert comparison_markdown(experiments()).strip() in page
 
 
-SEEDS_FILE = ROOT / "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
+SEEDS_FILE = "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
 SEEDS_TABLE = re.compile(r"<!-- seeds -->\n(.*?)<!-- /seeds -->", re.S)
 
 
 def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():
-    runs = evaluated_runs(json.loads(SEEDS_FILE.read_text(encoding="utf-8")))
+    runs = evaluated_runs(read(SEEDS_FILE))
     committed = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
     assert runs[0][2] == committed, "reports/seeds.json's first run is not the committed params.yaml"
     for name, _, params in runs:
@@ -117,4 +117,4 @@ def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed()
 def test_the_readme_quotes_the_seed_summary():
     match = SEEDS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
     assert match, "README.md has no <!-- seeds --> table"
-    assert match.group(1).strip() == seeds_markdown(json.loads(SEEDS_FILE.read_text(encoding="utf-8"))).strip()
+    assert match.group(1).strip() == seeds_markdown(read(SEEDS_FILE)).strip()

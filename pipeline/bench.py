@@ -199,6 +199,58 @@ def _vec_stepper(venv, seed: int) -> Callable[[int], float]:
     return run
 
 
+def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
+    """Microseconds per step of each part of a guided step, timed inside the stepping loop.
+
+    The parts run in turn as :class:`pipeline.guidance.GuidedObservation` runs them, so each is
+    charged with the cache misses the others cause (timed alone, each is about half as costly).
+    """
+    import torch
+
+    from pipeline.guidance import _target_phrase
+
+    env = gym.make("GuidedLunarLander-v0", render_mode="rgb_array")
+    image = guidance.model.image
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    parts = [
+        "env step (physics, waypoints, reward)",
+        "text embedding (cache)",
+        "200x300 frame",
+        "area downsampling to 50x75, to tensor",
+        "CNN forward",
+        "28-dim observation",
+    ]
+    totals = np.zeros(len(parts))
+    env.reset(seed=seed)
+    for action in actions:
+        clock = [time.perf_counter()]
+        sensors, _, terminated, truncated, _ = env.step(action)
+        clock.append(time.perf_counter())
+        text = guidance.text_embedding(_target_phrase(env))
+        clock.append(time.perf_counter())
+        frame = env.unwrapped.render()
+        clock.append(time.perf_counter())
+        images = image.preprocess(frame[None])
+        clock.append(time.perf_counter())
+        with torch.inference_mode():
+            embedding = image.from_preprocessed(images).numpy()
+        clock.append(time.perf_counter())
+        np.concatenate([sensors[None].astype(np.float32), embedding.astype(np.float32), text[None]], axis=1)
+        clock.append(time.perf_counter())
+        totals += np.diff(clock)
+        if terminated or truncated:
+            env.reset()
+    return {part: total / steps * 1e6 for part, total in zip(parts, totals, strict=True)}
+
+
+def _zero_padded(env: gym.Env, size: int) -> gym.Env:
+    """``env`` with its observations padded with zeros to ``size`` numbers: the guided input's
+    width at none of its cost, which separates SAC's cost of a wider input from the guidance's."""
+    pad = np.zeros(size - env.observation_space.shape[0], dtype=np.float32)
+    space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
+    return gym.wrappers.TransformObservation(env, lambda o: np.concatenate([o, pad]), space)
+
+
 SAC_LEARNING_STARTS = 200  # random steps before SAC's first gradient step, taken before timing
 
 
@@ -223,7 +275,10 @@ def bench_agents(
 ) -> str:
     """Guided observations (frame + CNN + text) and SAC training, beside the plain lander.
 
-    On one torch thread, as ``train_agent`` trains (:func:`pipeline.machine.use_torch_threads`).
+    SAC also trains on the plain lander with its observations zero-padded to the guided width, so
+    that the report separates what the wider input costs SAC from what computing the guidance
+    costs; the last table splits a guided step into its parts. On one torch thread, as
+    ``train_agent`` trains (:func:`pipeline.machine.use_torch_threads`).
     """
     import torch
 
@@ -249,11 +304,13 @@ def bench_agents(
     sac = measure(
         {
             "plain": _sac_stepper(gym.make("LunarLanderContinuous-v3"), 0),
+            "padded": _sac_stepper(_zero_padded(gym.make("LunarLanderContinuous-v3"), guidance.observation_size), 0),
             "guided": _sac_stepper(guided_env(), 0),
         },
         sac_steps,
         rounds,
     )
+    costs = guided_step_costs(guidance, steps)
     lines = [
         f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
         f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round, SAC {sac_steps} "
@@ -268,7 +325,15 @@ def bench_agents(
         "| SB3 SAC, default settings | env steps/s | ratio |",
         "|---|---:|---:|",
         f"| on LunarLanderContinuous-v3 | {sac['plain']:,.1f} | 1.00 |",
+        f"| on LunarLanderContinuous-v3, observations zero-padded to {guidance.observation_size} numbers | "
+        f"{sac['padded']:,.1f} | {sac['padded'] / sac['plain']:.2f} |",
         f"| on guided observations (frame + CNN every step) | {sac['guided']:,.1f} | "
         f"{sac['guided'] / sac['plain']:.2f} |",
+        "",
+        f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
+        "|---|---:|",
+        *(f"| {part} | {cost:,.0f} |" for part, cost in costs.items()),
+        f"| all | {sum(costs.values()):,.0f} |",
+        f"| a plain LunarLanderContinuous-v3 step, for comparison | {1e6 / plain:,.0f} |",
     ]
     return "\n".join(lines)

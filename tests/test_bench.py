@@ -13,7 +13,13 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
         "guided + embeddings, 1 env",
         "guided + embeddings, 2 envs (batched CNN)",
         "on LunarLanderContinuous-v3",
+        "on LunarLanderContinuous-v3, observations zero-padded to 28 numbers",
         "on guided observations (frame + CNN every step)",
     ]:
         assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
     assert "1 thread(s), as training" in table
+    parts = ["env step (physics, waypoints, reward)", "200x300 frame", "area downsampling to 50x75, to tensor"]
+    parts += ["CNN forward", "text embedding (cache)", "28-dim observation"]
+    costs = {name: float(rows[name].split("|")[2].replace(",", "")) for name in [*parts, "all"]}
+    assert all(costs[part] >= 0 for part in parts) and costs["CNN forward"] > 0
+    assert abs(sum(costs[part] for part in parts) - costs["all"]) <= len(parts)  # each row rounded

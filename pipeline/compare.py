@@ -112,7 +112,7 @@ def seeds_markdown(document) -> str:
         "|---|---|---|---|---:|---:|",
     ]
     for algo in (a for a in ALGOS if a in by_algo):
-        seeds = by_algo[algo]
+        seeds = dict(sorted(by_algo[algo].items()))  # in seed order, whatever the document's
         curricula = list(dict.fromkeys(c for evaluations in seeds.values() for c in evaluations))
         for curriculum in curricula:
             suites = list(dict.fromkeys(s for e in seeds.values() for s in e.get(curriculum, {})))

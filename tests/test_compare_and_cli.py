@@ -107,6 +107,7 @@ def test_results_across_seeds_are_summarized_as_mean_and_std():
     markdown = seeds_markdown(seeded)
     row = next(line for line in markdown.splitlines() if "| unseen_telugu |" in line)
     assert row == "| sac | telugu | unseen_telugu | 0, 1 | 90% ± 10% | 150.0 ± 50.0 |"
+    assert seeds_markdown(seeded[::-1]) == markdown  # seeds in order, whatever the document's
 
 
 def test_seed_summary_leaves_out_runs_with_other_settings():

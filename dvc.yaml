@@ -174,6 +174,7 @@ stages:
       - pipeline/stages/evaluate.py
       - pipeline/stages/paths.py
       - pipeline/evaluation.py
+      - pipeline/routes.py
       - pipeline/agents.py
       - pipeline/machine.py
       - pipeline/shaping.py
@@ -213,6 +214,7 @@ stages:
       - pipeline/plots.py
       - pipeline/fonts.py
       - pipeline/evaluation.py
+      - pipeline/routes.py
       - pipeline/agents.py
       - pipeline/machine.py
       - pipeline/shaping.py
@@ -256,6 +258,14 @@ metrics:
   - reports/training/multi/metrics.json
   - reports/eval/telugu/metrics.json
   - reports/eval/multi/metrics.json
+  - reports/eval/telugu/pilot.json
+  - reports/eval/multi/pilot.json
+  - reports/eval/telugu/ablations/text_zeroed.json
+  - reports/eval/telugu/ablations/text_shuffled.json
+  - reports/eval/telugu/ablations/frame_zeroed.json
+  - reports/eval/multi/ablations/text_zeroed.json
+  - reports/eval/multi/ablations/text_shuffled.json
+  - reports/eval/multi/ablations/frame_zeroed.json
 
 plots:
   - encoder loss (paper Figure 6):

@@ -102,6 +102,8 @@ ddpg:
 # --- Evaluation (stage evaluate, a matrix over the curricula; the paper's reward) ---
 evaluate:
   episodes: 10           # per path, deterministic actions, seeds disjoint from training
+  ablation_episodes: 4   # per path, for each ablation (text zeroed, text shuffled, frame zeroed)
+  holdout: {paths: 50, episodes: 4, seed: 2024}  # generated paths, its own seed: flown by every agent
   suites:                # besides `seen` (the curriculum's training paths), always flown
     telugu: [unseen_telugu]          # paper Table 3
     multi: [mixed, unseen_multi]     # paper Tables 4 and 5

@@ -37,8 +37,8 @@ def _stepper_on(env: gym.Env, seed: int, frames: Callable[[gym.Env], object] | N
         episode = seed
         env.reset(seed=episode)
         start = time.perf_counter()
-        for action in actions[:n]:
-            _, _, terminated, truncated, _ = env.step(action)
+        for step in range(n):  # the actions repeat past their count: n steps are n steps
+            _, _, terminated, truncated, _ = env.step(actions[step % len(actions)])
             if frames is not None:
                 frames(env)
             if terminated or truncated:

@@ -28,18 +28,35 @@ def _pilot(args: argparse.Namespace) -> int:
 
 
 def _fly(args: argparse.Namespace) -> int:
+    import os
+    from pathlib import Path
+
     from pipeline.lexicon import default_lexicon
+    from pipeline.params import ParamsError, load_params
 
     path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
-    from pipeline.agents import AgentNotFoundError, load_agent
+    try:
+        curricula = load_params().curricula
+    except ParamsError as error:
+        return _error(error)
+    if args.curriculum not in curricula:  # a name, never a path
+        return _error(
+            ValueError(f"unknown curriculum {args.curriculum!r}; curricula in params.yaml: {', '.join(curricula)}")
+        )
+    if args.gif is not None:
+        folder = Path(args.gif).resolve().parent
+        if not folder.is_dir() or not os.access(folder, os.W_OK):
+            return _error(ValueError(f"cannot write the GIF {args.gif}: {folder} is not a writable folder"))
+    from pipeline.agents import load_agent
     from pipeline.flight import flight_images, fly, write_gif
-    from pipeline.guidance import EncoderMismatchError
     from pipeline.stages import paths
 
     try:
         model, record, guidance = load_agent(paths.AGENTS / args.curriculum, paths.ENCODERS)
-    except (AgentNotFoundError, EncoderMismatchError) as error:
-        return _error(error)
+    except Exception as error:  # missing, mismatched or damaged files: a set-up error, not a failed flight
+        return _error(
+            f"cannot load the {args.curriculum} agent ({error}); `dvc repro train_agent@{args.curriculum}` makes it"
+        )
     print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
 
     def reached(step: int, waypoint) -> None:
@@ -63,17 +80,25 @@ def _compare(args: argparse.Namespace) -> int:
         averages_markdown,
         comparison_markdown,
         exp_show_document,
-        seeds_markdown,
+        summary_document,
+        summary_markdown,
     )
 
     try:
         if args.input is None:
             document = exp_show_document()
         else:
-            with open(args.input, encoding="utf-8") as f:
-                document = json.load(f)
+            try:
+                with open(args.input, encoding="utf-8") as f:
+                    document = json.load(f)
+            except (OSError, json.JSONDecodeError) as error:
+                raise CompareError(f"cannot read {args.input} as `dvc exp show --json` output: {error}") from None
         if args.seeds:
-            print(seeds_markdown(document))
+            summary = summary_document(document)
+            if args.summary is not None:
+                with open(args.summary, "w", encoding="utf-8") as f:
+                    f.write(json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
+            print(summary_markdown(summary))
         else:
             print(averages_markdown(document) if args.averages else comparison_markdown(document))
     except CompareError as error:
@@ -81,14 +106,25 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _error(error: Exception) -> int:
+def _error(error: Exception | str) -> int:
     """A user's mistake (bad instruction, missing agent, no experiments): its message, exit status 2."""
     print(f"error: {error}", file=sys.stderr)
     return 2
 
 
+def _positive(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, not {text!r}")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__)
+    parser = argparse.ArgumentParser(prog="guided-lander", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
 
     bench = commands.add_parser("bench", help="measure steps/s side by side (see pipeline/bench.py)")
@@ -98,13 +134,13 @@ def main(argv: list[str] | None = None) -> int:
         help="env: plain vs guided env, frames vs Gymnasium's render; encoders: CNN and GRU latency; "
         "agents: guided observations and SAC training vs the plain lander",
     )
-    bench.add_argument("--steps", type=int, default=3000, help="steps per round (default 3000)")
-    bench.add_argument("--rounds", type=int, default=5, help="interleaved rounds (default 5)")
+    bench.add_argument("--steps", type=_positive, default=3000, help="steps per round (default 3000)")
+    bench.add_argument("--rounds", type=_positive, default=5, help="interleaved rounds (default 5)")
     bench.add_argument("--seed", type=int, default=0)
     bench.set_defaults(run=_bench)
 
     pilot = commands.add_parser("pilot", help="fly the scripted pilot on the training and evaluation paths")
-    pilot.add_argument("--seeds", type=int, default=10, help="episodes per path (default 10)")
+    pilot.add_argument("--seeds", type=_positive, default=10, help="episodes per path (default 10)")
     pilot.add_argument("--first-seed", type=int, default=0)
     pilot.add_argument("--noise", type=float, default=0.0, help="action noise std (default 0)")
     pilot.set_defaults(run=_pilot)
@@ -115,10 +151,14 @@ def main(argv: list[str] | None = None) -> int:
         description="Fly the trained agent of a curriculum (models/agents/<curriculum>, made by `dvc repro`) "
         "on an instruction: waypoints separated by commas, each in English, Telugu, Tamil or Malayalam, from "
         "'top center' to 'bottom center'. Prints each waypoint as it is reached, the paper's reward and the "
-        "outcome; exit status 0 on success, 1 on a failed flight, 2 on a bad instruction or a missing agent.",
+        "outcome; exit status 0 on success, 1 on a failed flight, 2 on any user or set-up error (a bad "
+        "instruction, an unknown curriculum, a missing or damaged agent, an unwritable GIF path), checked "
+        "before flying.",
     )
     fly.add_argument("instruction", help='e.g. "top center, మధ్య కుడి, நடு மையம், bottom center"')
-    fly.add_argument("--curriculum", default="multi", help="which trained agent flies (default: multi)")
+    fly.add_argument(
+        "--curriculum", default="multi", help="which trained agent flies: a curriculum of params.yaml (default: multi)"
+    )
     fly.add_argument("--seed", type=int, default=0, help="env seed: terrain and initial push (default 0)")
     fly.add_argument("--gif", metavar="FILE", help="also write the flight as an animated GIF")
     fly.set_defaults(run=_fly)
@@ -133,7 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     compare.add_argument(
         "--seeds",
         action="store_true",
-        help="after `dvc exp run --queue -S seed=0,1,2`: mean ± std over seeds per algorithm and suite",
+        help="after `dvc exp run --queue -S seed=1,2,3,4`: per algorithm and suite, the mean over seeds with "
+        "its 95%% bootstrap interval (success, faithful success, reward; ablations and pilot beside)",
+    )
+    compare.add_argument(
+        "--summary", metavar="FILE", help="with --seeds: also write the summary as JSON (reports/summary.json)"
     )
     compare.add_argument(
         "--averages", action="store_true", help="one table of the suites' averages instead of one per suite"

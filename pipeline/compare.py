@@ -13,12 +13,15 @@ import json
 import subprocess
 from collections.abc import Iterator
 
+import numpy as np
+from scipy.stats import bootstrap
+
+from pipeline.evaluation import ABLATIONS, ABLATIONS_DIR, AGENT, PILOT, title
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
-from pipeline.suites import SEEN, seen_suite, suite, suite_title
+from pipeline.suites import SEEN, seen_suite, suite, suite_names
 
 METRICS_PREFIX = "reports/eval/"
-METRICS_SUFFIX = "/metrics.json"
 
 
 class CompareError(RuntimeError):
@@ -57,21 +60,36 @@ def _runs(node) -> Iterator[dict]:
                 yield from _runs(node[key])
 
 
-def evaluated_runs(document) -> list[tuple[str, dict[str, dict], dict]]:
-    """Every run with evaluation metrics: (experiment name, curriculum -> its metrics, its params)."""
+def _evaluation_file(file: str) -> tuple[str, str] | None:
+    """``(curriculum, condition)`` of an ``evaluate`` metrics file, None for any other file:
+    ``reports/eval/<c>/metrics.json`` (the agent), ``pilot.json``, ``ablations/<ablation>.json``."""
+    if not file.startswith(METRICS_PREFIX):
+        return None
+    parts = file[len(METRICS_PREFIX) :].split("/")
+    if parts[1:] == ["metrics.json"]:
+        return parts[0], AGENT
+    if parts[1:] == ["pilot.json"]:
+        return parts[0], PILOT
+    if len(parts) == 3 and parts[1] == ABLATIONS_DIR and parts[2].removesuffix(".json") in ABLATIONS:
+        return parts[0], parts[2].removesuffix(".json")
+    return None
+
+
+def evaluated_runs(document, condition: str = AGENT) -> list[tuple[str, dict[str, dict], dict]]:
+    """Every run with evaluation metrics: (experiment name, curriculum -> its metrics, its params);
+    ``condition`` picks the agent's (default), the pilot's or an ablation's metrics."""
     found = []
     for run in _runs(document):
         data = run["data"]
         params = ((data.get("params") or {}).get("params.yaml") or {}).get("data") or {}
-        evaluations = {
-            file[len(METRICS_PREFIX) : -len(METRICS_SUFFIX)]: (entry or {}).get("data")
-            for file, entry in (data.get("metrics") or {}).items()
-            if file.startswith(METRICS_PREFIX) and file.endswith(METRICS_SUFFIX)
-        }
-        evaluations = {c: m for c, m in evaluations.items() if m}
+        evaluations = {}
+        for file, entry in (data.get("metrics") or {}).items():
+            kind = _evaluation_file(file)
+            if kind is not None and kind[1] == condition and (entry or {}).get("data"):
+                evaluations[kind[0]] = entry["data"]
         if params.get("algo") in ALGOS and evaluations:
             found.append((run.get("name") or run.get("rev") or "?", evaluations, params))
-    if not found:
+    if not found and condition == AGENT:
         raise CompareError(
             "no experiment in the document has evaluation metrics (reports/eval/<curriculum>/metrics.json): "
             "run `dvc repro` or `dvc exp run` first"
@@ -87,10 +105,10 @@ def runs_by_algo(document) -> dict[str, tuple[str, dict[str, dict], dict]]:
     return chosen
 
 
-def seeds_markdown(document) -> str:
-    """Per algorithm, curriculum and suite: mean ± standard deviation over the runs' seeds.
+def _by_seed(document, condition: str = AGENT) -> tuple[dict[str, dict[int, dict[str, dict]]], list[str]]:
+    """Algorithm -> seed -> curriculum -> suite metrics, and the runs left out (by name).
 
-    For ``dvc exp run --queue -S seed=0,1,2``: each seed is a whole pipeline (data, encoders,
+    For ``dvc exp run --queue -S seed=0,1,2,3,4``: each seed is a whole pipeline (data, encoders,
     agents), so the spread is that of the entire method. A seed met twice counts once (the first run).
     Per algorithm, the first run's params are the reference: a run whose params differ in anything
     but ``seed`` (other steps, shaping, ...) measures another setting and is left out, by name.
@@ -98,39 +116,132 @@ def seeds_markdown(document) -> str:
     by_algo: dict[str, dict[int, dict[str, dict]]] = {}
     reference: dict[str, dict] = {}
     left_out: list[str] = []
-    for name, evaluations, params in evaluated_runs(document):
+    for name, evaluations, params in evaluated_runs(document, condition):
         algo, setting = params["algo"], {k: v for k, v in params.items() if k != "seed"}
         if reference.setdefault(algo, setting) != setting:
-            left_out.append(f"`{name}`")
+            left_out.append(name)
             continue
         by_algo.setdefault(algo, {}).setdefault(params.get("seed"), evaluations)
+    return {a: dict(sorted(seeds.items())) for a, seeds in by_algo.items()}, left_out
+
+
+def mean_interval(values: list[float], seed: int = 0) -> dict:
+    """Mean over seeds, its 95% percentile-bootstrap interval (``scipy.stats.bootstrap``, 10,000
+    resamples of the seeds; None for a single seed), and the values themselves."""
+    values = [float(v) for v in values]
+    mean = float(np.mean(values))
+    ci = None
+    if len(values) > 1:
+        if len(set(values)) == 1:  # every resample has this mean
+            ci = [values[0], values[0]]
+        else:
+            result = bootstrap(
+                (np.asarray(values),),
+                np.mean,
+                confidence_level=0.95,
+                n_resamples=10_000,
+                method="percentile",
+                rng=np.random.default_rng(seed),
+            )
+            ci = [float(result.confidence_interval.low), float(result.confidence_interval.high)]
+    digits = 4 if all(0 <= v <= 1 for v in values) else 2
+    return {
+        "mean": round(mean, digits),
+        "ci95": None if ci is None else [round(v, digits) for v in ci],
+        "per_seed": [round(v, digits) for v in values],
+    }
+
+
+SUMMARY_MEASURES = {"success": "success_rate", "faithful": "faithful_rate", "reward": "reward"}
+
+
+def _suite_summaries(seeds: dict[int, dict[str, dict]]) -> dict[str, dict[str, dict]]:
+    """Curriculum -> suite -> ``{"seeds", "episodes", "success", "faithful", "reward"}`` over seeds."""
+    out: dict[str, dict[str, dict]] = {}
+    curricula = list(dict.fromkeys(c for evaluations in seeds.values() for c in evaluations))
+    for curriculum in curricula:
+        suites = list(dict.fromkeys(s for e in seeds.values() for s in e.get(curriculum, {})))
+        for name in suites:
+            values = {seed: e[curriculum][name] for seed, e in seeds.items() if name in e.get(curriculum, {})}
+            entry = {"seeds": list(values), "episodes": sum(int(v["episodes"]) for v in values.values())}
+            for measure, key in SUMMARY_MEASURES.items():
+                if all(key in v for v in values.values()):
+                    entry[measure] = mean_interval([v[key] for v in values.values()])
+            out.setdefault(curriculum, {})[name] = entry
+    return out
+
+
+def summary_document(document) -> dict:
+    """``reports/summary.json``: per algorithm, curriculum and suite, the mean over seeds with its
+    95% bootstrap interval and each seed's value, of success, faithful success and the paper's
+    reward; the pilot's and each ablation's the same way, under ``"pilot"`` and ``"ablations"``."""
+    agents, left_out = _by_seed(document)
+    summary: dict = {}
+    for algo in (a for a in ALGOS if a in agents):
+        summary[algo] = _suite_summaries(agents[algo])
+        for condition in (PILOT, *ABLATIONS):
+            seeds = _by_seed(document, condition)[0].get(algo)
+            if not seeds:
+                continue
+            entry = _suite_summaries(seeds)
+            if condition == PILOT:
+                summary[algo]["pilot"] = entry
+            else:
+                summary[algo].setdefault("ablations", {})[condition] = entry
+    if left_out:
+        summary["left_out"] = left_out
+    return summary
+
+
+def _percent_cell(entry: dict | None) -> str:
+    if not entry:
+        return "–"
+    ci = entry["ci95"]
+    return f"{entry['mean']:.0%}" + ("" if ci is None else f" [{ci[0]:.0%}, {ci[1]:.0%}]")
+
+
+def _reward_cell(entry: dict | None) -> str:
+    if not entry:
+        return "–"
+    ci = entry["ci95"]
+    return f"{entry['mean']:.1f}" + ("" if ci is None else f" [{ci[0]:.1f}, {ci[1]:.1f}]")
+
+
+def summary_markdown(summary: dict) -> str:
+    """The headline table of ``reports/summary.json``: per algorithm, curriculum and suite, success,
+    faithful success and reward over seeds, and the success of each ablation and of the pilot."""
     lines = [
-        "Mean ± standard deviation (population) over seeds of each suite's success rate and paper reward.",
-        *([f"Left out, their params differ in more than the seed: {', '.join(left_out)}."] if left_out else []),
+        "Mean over seeds [95% bootstrap interval over seeds]; each seed's evaluation pools its episodes.",
+        *(
+            [f"Left out, their params differ in more than the seed: {', '.join(summary['left_out'])}."]
+            if summary.get("left_out")
+            else []
+        ),
         "",
-        "| algo | curriculum | suite | seeds | success | reward |",
-        "|---|---|---|---|---:|---:|",
+        "| algo | curriculum | suite | seeds | success | faithful | reward | "
+        + " | ".join(f"{a} success" for a in ABLATIONS)
+        + " | pilot success |",
+        "|---|---|---|---|---:|---:|---:|" + "---:|" * (len(ABLATIONS) + 1),
     ]
-    for algo in (a for a in ALGOS if a in by_algo):
-        seeds = dict(sorted(by_algo[algo].items()))  # in seed order, whatever the document's
-        curricula = list(dict.fromkeys(c for evaluations in seeds.values() for c in evaluations))
-        for curriculum in curricula:
-            suites = list(dict.fromkeys(s for e in seeds.values() for s in e.get(curriculum, {})))
-            for name in suites:
-                values = {seed: e[curriculum][name] for seed, e in seeds.items() if name in e.get(curriculum, {})}
-                success = [v["success_rate"] for v in values.values()]
-                reward = [v["reward"] for v in values.values()]
+    for algo in (a for a in ALGOS if a in summary):
+        per_algo = summary[algo]
+        for curriculum, suites in per_algo.items():
+            if curriculum in ("pilot", "ablations"):
+                continue
+            for name, entry in suites.items():
+                ablated = [
+                    _percent_cell(
+                        per_algo.get("ablations", {}).get(a, {}).get(curriculum, {}).get(name, {}).get("success")
+                    )
+                    for a in ABLATIONS
+                ]
+                pilot = per_algo.get("pilot", {}).get(curriculum, {}).get(name, {}).get("success")
                 lines.append(
-                    f"| {algo} | {curriculum} | {name} | {', '.join(map(str, values))} | "
-                    f"{_mean_std(success, percent=True)} | {_mean_std(reward)} |"
+                    f"| {algo} | {curriculum} | {name} | {', '.join(map(str, entry['seeds']))} | "
+                    f"{_percent_cell(entry.get('success'))} | {_percent_cell(entry.get('faithful'))} | "
+                    f"{_reward_cell(entry.get('reward'))} | " + " | ".join(ablated) + f" | {_percent_cell(pilot)} |"
                 )
     return "\n".join(lines)
-
-
-def _mean_std(values: list[float], percent: bool = False) -> str:
-    mean = sum(values) / len(values)
-    std = (sum((v - mean) ** 2 for v in values) / len(values)) ** 0.5
-    return f"{mean:.0%} ± {std:.0%}" if percent else f"{mean:.1f} ± {std:.1f}"
 
 
 def _cell(entry: dict | None) -> str:
@@ -188,12 +299,12 @@ def comparison_markdown(document) -> str:
     rule = "|---:|---|" + "---:|---:|" * len(algos)
     lines = [_columns_note(chosen, algos), ""]
     for curriculum, name, per_algo in _suites(chosen, algos):
-        lines += [f"### {curriculum}: {suite_title(name)}", "", header, rule]
+        lines += [f"### {curriculum}: {title(name)}", "", header, rule]
         if name == SEEN:
             languages = chosen[algos[0]][2].get("curricula", {}).get(curriculum, {}).get("languages", [])
             entries = seen_suite(languages, lexicon) if languages else []
-        else:
-            entries = suite(name, lexicon)
+        else:  # the holdout paths are drawn by the evaluate stage: no per-path numbers in the metrics
+            entries = suite(name, lexicon) if name in suite_names() else []
         numbers = sorted({int(n) for m in per_algo.values() if m for n in m.get("paths", {})})
         for number in numbers:
             known = number <= len(entries)

@@ -1,10 +1,37 @@
-"""Flying the evaluation suites (SPEC section 4) and summarizing the episodes.
+"""Flying the evaluation suites (paper Tables 3-5, and more) and summarizing the episodes.
 
-An agent is evaluated on the ``seen`` suite (its curriculum's training paths) and on the unseen and
-mixed-language suites the params assign to its curriculum; each path is flown ``episodes`` times
-with deterministic actions and seeds that no training or training-time evaluation uses. The
-scripted pilot flies the same episodes (same paths, same seeds, so the same terrains) as the
-oracle row.
+An agent is evaluated on the ``seen`` suite (its curriculum's training paths), on the unseen and
+mixed-language suites the params assign to its curriculum, and on ``holdout``: paths drawn anew
+(:func:`holdout_suite`), none of them a path of the paper. Each path is flown ``episodes`` times
+with deterministic actions and seeds that no training or training-time evaluation uses. Beside the
+agent, on the same episodes (same paths, same seeds, so the same terrains):
+
+* the scripted pilot (``pilot``), the oracle row;
+* three *ablations* of the agent, the same trained model with part of its observation taken away
+  (:class:`Ablation`): ``text_zeroed`` (the target's text embedding set to 0), ``text_shuffled``
+  (the embedding of another region's phrase, in the same language, by the fixed derangement
+  :data:`SHUFFLED_REGION`), ``frame_zeroed`` (the frame's embedding set to 0). An agent that reads
+  the instruction must fail once its text is gone or wrong.
+
+**Success** is the env's: every waypoint in order, then a landing that holds. It allows any
+detour, so a memorized tour that happens to pass the waypoints in order succeeds too.
+
+**Faithful success** (:class:`PathKeeping`) is a success that keeps to the path. On each leg,
+from the last reached waypoint's region A to the target's region B, a step is *on the path* in A
+or B; it is *off the path* elsewhere. An off-path step is still allowed when its region lies
+within the leg's bounding box of rows and columns: on a diagonal leg (top right -> middle center)
+those are the two corner regions (top center, middle right) that any flight cutting the corner
+crosses; on a straight leg there is none. A flight is faithful when it succeeds and never spends
+more than :data:`SLIP_STEPS` consecutive steps off the path outside the leg's box before the last
+waypoint is reached (after it only the landing is left; the pilot rises back over the pad into
+middle center to line up). The slack is for the random push every episode starts with, which can
+throw the lander into top left or top right for a while. Why not a plain bound on consecutive
+off-path steps: the scripted pilot's corner cuts last up to about 250 steps (5 s), as long as a
+tour's detour through whole wrong regions, so no step bound tells them apart; where the flight
+goes does. ``off_path_share`` is the share of an episode's steps off the path (corner cuts and
+landing included): the steps the paper's reward charges as "deviation".
+
+Rates come with 95% Wilson score intervals over the episodes (``scipy.stats.binomtest``).
 """
 
 from __future__ import annotations
@@ -13,30 +40,54 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numpy as np
 import pandas as pd
 import pyarrow as pa
+from scipy.stats import binomtest
 from tqdm import tqdm
 
 from pipeline.episodes import EpisodeResult, Policy, run_episode
+from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.params import MAX_EPISODES_PER_PATH
-from pipeline.suites import SEEN, SuitePath, seen_suite, suite
+from pipeline.regions import COLUMNS, REGIONS, region_index
+from pipeline.routes import draw_routes
+from pipeline.suites import SEEN, SuitePath, seen_suite, suite, suite_names, suite_title, training_routes
 
 # Seeds of evaluation episodes: far above those of training (small) and of the training-time
 # evaluations (pipeline.agents.EVAL_SEED_OFFSET + env steps), below 2**32.
 TEST_SEED_OFFSET = 2_000_000_000
 TRAJECTORY_EVERY = 2  # env steps between the recorded trajectory points
 
+HOLDOUT = "holdout"  # the generated suite
+# The scripted pilot cannot fly bottom left and bottom right reliably: the terrain there often
+# rises into the region (on 50 drawn paths through all regions it succeeded 80% of the time,
+# 0-2 of 5 on many paths through them). A path the oracle cannot fly is no fair test, so the
+# holdout paths keep to the other regions (99.6% and 97.2% pilot success on two draws of 50).
+HOLDOUT_REGIONS = tuple(r for r in REGIONS if r not in ("bottom left", "bottom right"))
+
+AGENT, PILOT = "agent", "pilot"
+ABLATIONS = ("text_zeroed", "text_shuffled", "frame_zeroed")
+ABLATIONS_DIR = "ablations"  # where the evaluate stage writes their metrics files
+CONDITIONS = (AGENT, *ABLATIONS, PILOT)
+# text_shuffled shows each target as the region four places on in reading order (a derangement:
+# no region keeps its own text; bottom center, the pad, reads "top right").
+SHUFFLED_REGION = {region: REGIONS[(i + 4) % len(REGIONS)] for i, region in enumerate(REGIONS)}
+SLIP_STEPS = 40  # 0.8 s: off-path steps outside the leg's box that a faithful flight may string together
+
 EPISODES_SCHEMA = pa.schema(
     [
         pa.field("suite", pa.string(), nullable=False),
         pa.field("path_number", pa.int16(), nullable=False),  # 1-based, as in the paper's tables
         pa.field("path", pa.string(), nullable=False),  # the instruction
-        pa.field("pilot", pa.string(), nullable=False),  # "agent" or "pilot" (the scripted oracle)
+        pa.field("condition", pa.string(), nullable=False),  # one of CONDITIONS
         pa.field("episode", pa.int16(), nullable=False),
         pa.field("seed", pa.int64(), nullable=False),
         pa.field("reward", pa.float64(), nullable=False),  # the paper's reward
         pa.field("steps", pa.int16(), nullable=False),
         pa.field("success", pa.bool_(), nullable=False),
+        pa.field("faithful", pa.bool_(), nullable=False),
+        pa.field("off_path_steps", pa.int16(), nullable=False),
+        pa.field("longest_stray", pa.int16(), nullable=False),  # consecutive off-path steps outside the leg's box
         pa.field("waypoints_reached", pa.int8(), nullable=False),
         pa.field("path_length", pa.int8(), nullable=False),
         pa.field("landed", pa.bool_(), nullable=False),
@@ -46,12 +97,37 @@ EPISODES_SCHEMA = pa.schema(
     ]
 )
 
-SUMMARY_KEYS = ("reward", "reward_std", "success_rate", "completion", "landing_rate", "mean_length", "episodes")
+
+def holdout_suite(languages: Sequence[str], count: int, seed: int, lexicon: Lexicon | None = None) -> list[SuitePath]:
+    """``count`` generated paths (``pipeline.routes``: 3 to 8 waypoints, at least half of them flying
+    upward or revisiting a region) through :data:`HOLDOUT_REGIONS`, none a training route or a path
+    of the paper's suites, each waypoint in a language drawn from ``languages``. ``seed`` is the
+    suite's own (``evaluate.holdout.seed``), not the pipeline's: every seed's agents fly the same paths."""
+    lexicon = lexicon or default_lexicon()
+    languages = lexicon.check_languages(languages)
+    excluded = [*training_routes(), *(entry.path.regions for name in suite_names() for entry in suite(name, lexicon))]
+    routes = draw_routes(count, seed, excluded=excluded, regions=HOLDOUT_REGIONS)
+    rng = np.random.default_rng([seed, 1])  # the languages apart from the routes: same routes for every curriculum
+    return [
+        SuitePath(lexicon.make_path(route, [languages[i] for i in rng.integers(len(languages), size=len(route))]), {})
+        for route in routes
+    ]
 
 
-def curriculum_suites(languages: Sequence[str], extra: Sequence[str]) -> dict[str, list[SuitePath]]:
-    """``seen`` (the training paths in ``languages``), then each suite named in ``extra``."""
-    return {SEEN: seen_suite(languages), **{name: suite(name) for name in extra}}
+def title(name: str) -> str:
+    """A suite's title for tables and figures (the paper's, ``seen``'s, or the holdout suite's)."""
+    return "Holdout: generated paths, none of the paper's" if name == HOLDOUT else suite_title(name)
+
+
+def curriculum_suites(
+    languages: Sequence[str], extra: Sequence[str], holdout: tuple[int, int] | None = None
+) -> dict[str, list[SuitePath]]:
+    """``seen`` (the training paths in ``languages``), each suite named in ``extra``, then, given
+    ``holdout = (count, seed)``, the :func:`holdout_suite`."""
+    suites = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra}}
+    if holdout is not None:
+        suites[HOLDOUT] = holdout_suite(languages, *holdout)
+    return suites
 
 
 def episode_seed(seed: int, path_number: int, episode: int) -> int:
@@ -61,13 +137,60 @@ def episode_seed(seed: int, path_number: int, episode: int) -> int:
     return TEST_SEED_OFFSET + seed * 1_000_000 + path_number * MAX_EPISODES_PER_PATH + episode
 
 
+def _row_column(region: str) -> tuple[int, int]:
+    return divmod(region_index(region), len(COLUMNS))
+
+
+def leg_box(start: str, end: str) -> frozenset[str]:
+    """The regions within the rows and columns spanned by a leg from ``start`` to ``end``, less the
+    two: a diagonal leg's two corner regions, nothing for a straight leg to a neighbour."""
+    (r0, c0), (r1, c1) = _row_column(start), _row_column(end)
+    rows, columns = range(min(r0, r1), max(r0, r1) + 1), range(min(c0, c1), max(c0, c1) + 1)
+    return frozenset(REGIONS[r * len(COLUMNS) + c] for r in rows for c in columns) - {start, end}
+
+
+class PathKeeping:
+    """Counts how a flight keeps to its path (module docstring), as ``run_episode``'s ``on_step``.
+
+    :param regions: the path's regions, in order (``Path.regions``).
+    """
+
+    def __init__(self, regions: Sequence[str]) -> None:
+        self.regions = tuple(regions)
+        self.steps = 0
+        self.off_path_steps = 0
+        self.longest_stray = 0
+        self._stray = 0
+        self._reset_seen = False
+
+    def __call__(self, info: dict) -> None:
+        if not self._reset_seen:  # run_episode calls once after reset, then after every step
+            self._reset_seen = True
+            return
+        self.steps += 1
+        here, last, target = info["region"], self.regions[info["waypoints_reached"] - 1], info["target_region"]
+        if here in (last, target):
+            self._stray = 0
+            return
+        self.off_path_steps += 1
+        complete = info["waypoints_reached"] == len(self.regions)  # only the landing is left
+        self._stray = 0 if complete or here in leg_box(last, target) else self._stray + 1
+        self.longest_stray = max(self.longest_stray, self._stray)
+
+
 @dataclass(frozen=True)
 class EpisodeRecord:
     suite: str
     path_number: int
-    pilot: str
+    condition: str
     episode: int
     result: EpisodeResult
+    off_path_steps: int = 0
+    longest_stray: int = 0
+
+    @property
+    def faithful(self) -> bool:
+        return self.result.success and self.longest_stray <= SLIP_STEPS
 
     def row(self) -> dict:
         r = self.result
@@ -76,12 +199,15 @@ class EpisodeRecord:
             "suite": self.suite,
             "path_number": self.path_number,
             "path": r.path,
-            "pilot": self.pilot,
+            "condition": self.condition,
             "episode": self.episode,
             "seed": r.seed,
             "reward": r.reward,
             "steps": r.steps,
             "success": r.success,
+            "faithful": self.faithful,
+            "off_path_steps": self.off_path_steps,
+            "longest_stray": self.longest_stray,
             "waypoints_reached": r.waypoints_reached,
             "path_length": r.path_length,
             "landed": r.landed,
@@ -97,23 +223,31 @@ def fly_suites(
     suites: dict[str, list[SuitePath]],
     episodes: int,
     seed: int,
-    pilot: str = "agent",
+    condition: str = AGENT,
 ) -> list[EpisodeRecord]:
     """Fly every path of ``suites`` ``episodes`` times; ``policy_for(env)`` gives each episode's policy."""
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; valid: {', '.join(CONDITIONS)}")
     total = episodes * sum(map(len, suites.values()))
     records = []
-    with tqdm(total=total, desc=f"evaluate {pilot}", unit="ep") as bar:
+    with tqdm(total=total, desc=f"evaluate {condition}", unit="ep") as bar:
         for name, entries in suites.items():
             for number, entry in enumerate(entries, start=1):
                 for episode in range(episodes):
+                    keeping = PathKeeping(entry.path.regions)
                     result = run_episode(
                         env,
                         policy_for(env),
                         seed=episode_seed(seed, number, episode),
                         instruction=entry.path,
                         record_trajectory=True,
+                        on_step=keeping,
                     )
-                    records.append(EpisodeRecord(name, number, pilot, episode, result))
+                    records.append(
+                        EpisodeRecord(
+                            name, number, condition, episode, result, keeping.off_path_steps, keeping.longest_stray
+                        )
+                    )
                     bar.update()
     return records
 
@@ -122,41 +256,104 @@ def episodes_table(records: Sequence[EpisodeRecord]) -> pa.Table:
     return pa.Table.from_pylist([r.row() for r in records], schema=EPISODES_SCHEMA)
 
 
-def summarize(episodes: pd.DataFrame) -> dict[str, float]:
-    """Mean and (population) standard deviation of the paper's reward, and the rates, of some episodes."""
+def wilson_interval(successes: int, trials: int) -> list[float]:
+    """The 95% Wilson score interval of a success rate, ``[low, high]``."""
+    interval = binomtest(int(successes), int(trials)).proportion_ci(confidence_level=0.95, method="wilson")
+    return [round(float(interval.low), 4), round(float(interval.high), 4)]
+
+
+SUMMARY_KEYS = (
+    "success_rate",
+    "success_ci95",
+    "faithful_rate",
+    "faithful_ci95",
+    "reward",
+    "reward_std",
+    "completion",
+    "landing_rate",
+    "off_path_share",
+    "mean_length",
+    "episodes",
+)
+
+
+def summarize(episodes: pd.DataFrame) -> dict:
+    """Mean and (population) standard deviation of the paper's reward, and the rates (success and
+    faithful success with their 95% Wilson intervals), of some episodes."""
     if episodes.empty:
         raise ValueError("no episodes to summarize")
-    return {
+    n = len(episodes)
+    summary = {
+        "success_rate": round(float(episodes.success.mean()), 4),
+        "success_ci95": wilson_interval(episodes.success.sum(), n),
+        "faithful_rate": round(float(episodes.faithful.mean()), 4),
+        "faithful_ci95": wilson_interval(episodes.faithful.sum(), n),
         "reward": round(float(episodes.reward.mean()), 2),
         "reward_std": round(float(episodes.reward.std(ddof=0)), 2),
-        "success_rate": round(float(episodes.success.mean()), 4),
         "completion": round(float((episodes.waypoints_reached / episodes.path_length).mean()), 4),
         "landing_rate": round(float(episodes.landed.mean()), 4),
+        "off_path_share": round(float(episodes.off_path_steps.sum() / episodes.steps.sum()), 4),
         "mean_length": round(float(episodes.steps.mean()), 1),
-        "episodes": int(len(episodes)),
+        "episodes": int(n),
     }
+    assert tuple(summary) == SUMMARY_KEYS
+    return summary
 
 
 def per_path(episodes: pd.DataFrame) -> pd.DataFrame:
-    """One row per (pilot, suite, path): :func:`summarize` of its episodes."""
-    rows = [
-        {"pilot": pilot, "suite": name, "path_number": number, "path": group.path.iloc[0], **summarize(group)}
-        for (pilot, name, number), group in episodes.groupby(["pilot", "suite", "path_number"], sort=False)
-    ]
+    """One row per (condition, suite, path): :func:`summarize` of its episodes, the intervals as
+    ``*_low`` and ``*_high`` columns."""
+    rows = []
+    for (condition, name, number), group in episodes.groupby(["condition", "suite", "path_number"], sort=False):
+        summary = summarize(group)
+        for rate in ("success", "faithful"):
+            summary[f"{rate}_low"], summary[f"{rate}_high"] = summary.pop(f"{rate}_ci95")
+        rows.append(
+            {"condition": condition, "suite": name, "path_number": number, "path": group.path.iloc[0], **summary}
+        )
     return pd.DataFrame(rows)
 
 
-def suite_metrics(episodes: pd.DataFrame, paper: dict[str, float | None]) -> dict:
-    """``metrics.json``: per suite, the summary of all its episodes, the paper's average reward and,
-    per path, reward and success rate (for ``dvc metrics diff`` and ``python -m pipeline compare``)."""
+def suite_metrics(episodes: pd.DataFrame, paper: dict[str, float | None] | None = None) -> dict:
+    """A metrics file (``dvc metrics``): per suite, :func:`summarize` of its episodes and, given
+    ``paper``, the paper's average reward. Per-path numbers are in ``paths.csv``, not here."""
     metrics = {}
     for name, group in episodes.groupby("suite", sort=False):
-        paths = {
-            str(number): {"reward": row["reward"], "success_rate": row["success_rate"]}
-            for number, row in per_path(group).set_index("path_number").iterrows()
-        }
-        metrics[name] = {**summarize(group), "paper_reward": paper.get(name), "paths": paths}
+        metrics[name] = summarize(group)
+        if paper is not None:
+            metrics[name]["paper_reward"] = paper.get(name)
     return metrics
+
+
+class Ablation(gym.ObservationWrapper):
+    """Evaluation only: a guided env's observations with the text or the frame embedding taken away.
+
+    :param env: a :class:`~pipeline.guidance.GuidedObservation` env (28-dim observations).
+    :param name: one of :data:`ABLATIONS`.
+    :param guidance: the :class:`~pipeline.guidance.Guidance` of ``env`` (for ``text_shuffled``'s phrases).
+    """
+
+    def __init__(self, env: gym.Env, name: str, guidance, lexicon: Lexicon | None = None) -> None:
+        from pipeline.guidance import SENSORS  # here: the summaries (``compare``) need no torch
+
+        if name not in ABLATIONS:
+            raise ValueError(f"unknown ablation {name!r}; valid: {', '.join(ABLATIONS)}")
+        super().__init__(env)
+        self.name, self.guidance, self.lexicon = name, guidance, lexicon or default_lexicon()
+        d = guidance.embedding_dim
+        self.frame_part, self.text_part = slice(SENSORS, SENSORS + d), slice(SENSORS + d, SENSORS + 2 * d)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        observation = np.array(observation, dtype=np.float32)
+        if self.name == "text_zeroed":
+            observation[self.text_part] = 0.0
+        elif self.name == "frame_zeroed":
+            observation[self.frame_part] = 0.0
+        else:
+            target = self.env.unwrapped.progress.target
+            phrase = self.lexicon.phrase(SHUFFLED_REGION[target.region], target.language)
+            observation[self.text_part] = self.guidance.text_embedding(phrase)
+        return observation
 
 
 def policy_of(model) -> Callable[[gym.Env], Policy]:

@@ -20,6 +20,7 @@ from pipeline.suites import suite_names
 PARAMS_FILE = "params.yaml"
 SPLITS = ("train", "validation", "test")
 MAX_EPISODES_PER_PATH = 1000  # evaluation episode numbers get 3 digits of the env seed
+MAX_HOLDOUT_PATHS = 500  # paths numbered below 1000, like the paper's, in the evaluation seeds
 
 
 class ParamsError(ValueError):
@@ -105,11 +106,24 @@ class TrainingParams:
 
 
 @dataclass(frozen=True)
+class HoldoutParams:
+    paths: int
+    """Paths of the generated ``holdout`` suite (``pipeline.evaluation.holdout_suite``)."""
+    episodes: int
+    """Episodes flown per holdout path."""
+    seed: int
+    """The suite's own seed: its paths are the same whatever the pipeline's ``seed``."""
+
+
+@dataclass(frozen=True)
 class EvaluateParams:
     episodes: int
     """Episodes flown per path, deterministic actions, seeds disjoint from training's."""
     suites: dict[str, tuple[str, ...]]
     """Curriculum -> the evaluation suites its agent flies besides ``seen`` (its training paths)."""
+    ablation_episodes: int
+    """Episodes per path of each ablation of the agent (text or frame embedding taken away)."""
+    holdout: HoldoutParams
 
 
 @dataclass(frozen=True)
@@ -220,10 +234,22 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         document, "training", ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping")
     )
 
-    evaluate = _Section(document, "evaluate", ("episodes", "suites"))
-    episodes = evaluate.integer("episodes", 1)
-    if episodes > MAX_EPISODES_PER_PATH:
-        raise ParamsError(f"{PARAMS_FILE}: 'evaluate.episodes' must be at most {MAX_EPISODES_PER_PATH}, not {episodes}")
+    evaluate = _Section(document, "evaluate", ("episodes", "ablation_episodes", "holdout", "suites"))
+    holdout = _Section({"evaluate.holdout": evaluate.get("holdout")}, "evaluate.holdout", ("paths", "episodes", "seed"))
+    counts = {
+        "evaluate.episodes": evaluate.integer("episodes", 1),
+        "evaluate.ablation_episodes": evaluate.integer("ablation_episodes", 1),
+        "evaluate.holdout.episodes": holdout.integer("episodes", 1),
+    }
+    for key, count in counts.items():
+        if count > MAX_EPISODES_PER_PATH:
+            raise ParamsError(f"{PARAMS_FILE}: '{key}' must be at most {MAX_EPISODES_PER_PATH}, not {count}")
+    episodes = counts["evaluate.episodes"]
+    holdout_paths = holdout.integer("paths", 1)
+    if holdout_paths > MAX_HOLDOUT_PATHS:
+        raise ParamsError(
+            f"{PARAMS_FILE}: 'evaluate.holdout.paths' must be at most {MAX_HOLDOUT_PATHS}, not {holdout_paths}"
+        )
     suites_section = _Section({"evaluate.suites": evaluate.get("suites")}, "evaluate.suites", tuple(curricula))
     suites = {}
     for name in curricula:
@@ -275,7 +301,14 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             shaping=training.number("shaping"),
             landing_shaping=training.number("landing_shaping"),
         ),
-        evaluate=EvaluateParams(episodes=episodes, suites=suites),
+        evaluate=EvaluateParams(
+            episodes=episodes,
+            suites=suites,
+            ablation_episodes=counts["evaluate.ablation_episodes"],
+            holdout=HoldoutParams(
+                paths=holdout_paths, episodes=counts["evaluate.holdout.episodes"], seed=holdout.integer("seed")
+            ),
+        ),
     )
 
 

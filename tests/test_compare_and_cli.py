@@ -1,9 +1,19 @@
 import json
+import shutil
 
 import pytest
+from conftest import ROOT
 
 from pipeline.cli import main
-from pipeline.compare import CompareError, averages_markdown, comparison_markdown, runs_by_algo, seeds_markdown
+from pipeline.compare import (
+    CompareError,
+    averages_markdown,
+    comparison_markdown,
+    mean_interval,
+    runs_by_algo,
+    summary_document,
+    summary_markdown,
+)
 
 
 def metrics(reward: float, success: float, paper: float) -> dict:
@@ -98,27 +108,62 @@ def test_comparison_tables_put_sac_ppo_ddpg_side_by_side_with_the_paper():
     assert "ఎగువ కేంద్రం, మధ్య కేంద్రం, దిగువ కేంద్రం" in seen  # training path 1 in Telugu
 
 
-def test_results_across_seeds_are_summarized_as_mean_and_std():
-    seeded = [
-        run(f"exp-seed{seed}", "sac", reward, success) for seed, reward, success in [(0, 100.0, 0.8), (1, 200.0, 1.0)]
-    ]
-    for seed, entry in enumerate(seeded):
+def seeded_runs(values: list[tuple[float, float]]) -> list[dict]:
+    runs = [run(f"exp-seed{seed}", "sac", reward, success) for seed, (reward, success) in enumerate(values)]
+    for seed, entry in enumerate(runs):
         entry["data"]["params"]["params.yaml"]["data"]["seed"] = seed
-    markdown = seeds_markdown(seeded)
-    row = next(line for line in markdown.splitlines() if "| unseen_telugu |" in line)
-    assert row == "| sac | telugu | unseen_telugu | 0, 1 | 90% ± 10% | 150.0 ± 50.0 |"
-    assert seeds_markdown(seeded[::-1]) == markdown  # seeds in order, whatever the document's
+        for name in ("seen", "unseen_telugu"):
+            entry["data"]["metrics"]["reports/eval/telugu/metrics.json"]["data"][name]["faithful_rate"] = 0.5
+        pilot = {"seen": metrics(10.0, 1.0, None), "unseen_telugu": metrics(10.0, 1.0, None)}
+        entry["data"]["metrics"]["reports/eval/telugu/pilot.json"] = {"data": pilot}
+        blind = {"seen": metrics(-100.0, 0.0, None), "unseen_telugu": metrics(-100.0, 0.1 * seed, None)}
+        entry["data"]["metrics"]["reports/eval/telugu/ablations/text_zeroed.json"] = {"data": blind}
+    return runs
+
+
+def test_results_across_seeds_get_a_bootstrap_interval_and_every_seeds_value():
+    runs = seeded_runs([(100.0, 0.8), (200.0, 1.0), (150.0, 0.9), (120.0, 0.7), (180.0, 0.6)])
+    summary = summary_document(runs)
+    entry = summary["sac"]["telugu"]["unseen_telugu"]
+    assert entry["seeds"] == [0, 1, 2, 3, 4] and entry["episodes"] == 250
+    assert entry["success"]["mean"] == 0.8 and entry["success"]["per_seed"] == [0.8, 1.0, 0.9, 0.7, 0.6]
+    low, high = entry["success"]["ci95"]
+    assert 0.6 <= low < 0.8 < high <= 1.0
+    assert entry["faithful"] == {"mean": 0.5, "ci95": [0.5, 0.5], "per_seed": [0.5] * 5}
+    assert entry["reward"]["mean"] == 150.0
+    assert summary["sac"]["pilot"]["telugu"]["seen"]["success"]["mean"] == 1.0
+    zeroed = summary["sac"]["ablations"]["text_zeroed"]["telugu"]["unseen_telugu"]["success"]
+    assert zeroed["per_seed"] == [0.0, 0.1, 0.2, 0.3, 0.4]
+    assert summary_document(runs[::-1]) == summary  # seeds in order, whatever the document's
+    row = next(line for line in summary_markdown(summary).splitlines() if "| unseen_telugu |" in line)
+    assert row.startswith(
+        f"| sac | telugu | unseen_telugu | 0, 1, 2, 3, 4 | 80% [{low:.0%}, {high:.0%}] | 50% [50%, 50%] |"
+    )
+    assert row.endswith("| 100% [100%, 100%] |")  # the pilot
+
+
+def test_the_bootstrap_interval_is_scipys_and_none_for_one_seed():
+    assert mean_interval([0.7]) == {"mean": 0.7, "ci95": None, "per_seed": [0.7]}
+    wide, narrow = mean_interval([0.0, 1.0, 0.5, 0.2, 0.9]), mean_interval([0.5, 0.52, 0.48, 0.5, 0.51])
+    assert wide["ci95"][1] - wide["ci95"][0] > 5 * (narrow["ci95"][1] - narrow["ci95"][0])
+    assert mean_interval([0.0, 1.0, 0.5, 0.2, 0.9]) == wide  # a fixed resampling seed
 
 
 def test_seed_summary_leaves_out_runs_with_other_settings():
-    seeded = [run(f"exp-seed{seed}", "sac", 100.0 * (seed + 1), 1.0) for seed in range(3)]
-    for seed, entry in enumerate(seeded):
-        entry["data"]["params"]["params.yaml"]["data"]["seed"] = seed
-    seeded[2]["data"]["params"]["params.yaml"]["data"]["training"] = {"shaping": 0}
-    markdown = seeds_markdown(seeded)
-    row = next(line for line in markdown.splitlines() if "| unseen_telugu |" in line)
-    assert row == "| sac | telugu | unseen_telugu | 0, 1 | 100% ± 0% | 150.0 ± 50.0 |"
-    assert "Left out, their params differ in more than the seed: `exp-seed2`." in markdown
+    runs = seeded_runs([(100.0, 1.0), (200.0, 1.0), (300.0, 1.0)])
+    runs[2]["data"]["params"]["params.yaml"]["data"]["training"] = {"shaping": 0}
+    summary = summary_document(runs)
+    assert summary["sac"]["telugu"]["unseen_telugu"]["seeds"] == [0, 1]
+    assert summary["left_out"] == ["exp-seed2"]
+    assert "Left out, their params differ in more than the seed: exp-seed2." in summary_markdown(summary)
+
+
+def test_compare_seeds_writes_the_summary_file(tmp_path, capsys):
+    file, out = tmp_path / "exp.json", tmp_path / "summary.json"
+    file.write_text(json.dumps(seeded_runs([(100.0, 1.0), (200.0, 0.5)])), encoding="utf-8")
+    assert main(["compare", "--seeds", "--input", str(file), "--summary", str(out)]) == 0
+    assert json.loads(out.read_text())["sac"]["telugu"]["seen"]["seeds"] == [0, 1]
+    assert "| sac | telugu | seen | 0, 1 |" in capsys.readouterr().out
 
 
 def test_a_document_without_evaluations_is_a_clear_error():
@@ -140,10 +185,56 @@ def test_fly_with_a_bad_instruction_exits_2_with_the_parsers_message(capsys):
     assert "unknown waypoint 'middle centre'" in err and "middle center" in err and "Traceback" not in err
 
 
-def test_fly_without_a_trained_agent_names_the_stage(tmp_path, monkeypatch, capsys):
+@pytest.fixture
+def project_folder(tmp_path, monkeypatch):
+    """An empty project folder: params.yaml only, no trained agent."""
+    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
     monkeypatch.chdir(tmp_path)
-    assert main(["fly", "top center, bottom center", "--curriculum", "telugu"]) == 2
-    assert "dvc repro train_agent@telugu" in capsys.readouterr().err
+    return tmp_path
+
+
+def test_fly_without_a_trained_agent_names_the_stage(project_folder, capsys):
+    assert main(["fly", "top center, middle center, bottom center", "--curriculum", "telugu"]) == 2
+    err = capsys.readouterr().err
+    assert "dvc repro train_agent@telugu" in err and "Traceback" not in err
+
+
+def test_fly_with_a_damaged_agent_is_a_set_up_error(project_folder, capsys):
+    agent = project_folder / "models/agents/multi"
+    agent.mkdir(parents=True)
+    (agent / "model.zip").write_bytes(b"not a zip")
+    (agent / "agent.json").write_text("{truncated", encoding="utf-8")
+    assert main(["fly", "top center, middle center, bottom center"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot load the multi agent" in err and "train_agent@multi" in err
+
+
+@pytest.mark.parametrize("curriculum", ["kannada", "../../etc", "/tmp/agent"])
+def test_fly_takes_only_a_curriculum_of_the_params(project_folder, capsys, curriculum):
+    assert main(["fly", "top center, middle center, bottom center", "--curriculum", curriculum]) == 2
+    assert "curricula in params.yaml: telugu, multi" in capsys.readouterr().err
+
+
+def test_fly_checks_the_gif_path_before_flying(project_folder, capsys):
+    code = main(["fly", "top center, middle center, bottom center", "--gif", "/no/such/folder/flight.gif"])
+    assert code == 2 and "not a writable folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv", [["bench", "env", "--steps", "0"], ["bench", "env", "--rounds", "-1"], ["pilot", "--seeds", "0"]]
+)
+def test_counts_below_one_are_refused(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2 and "must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_compare_on_a_missing_or_invalid_file_is_a_clear_error(tmp_path, capsys):
+    assert main(["compare", "--input", str(tmp_path / "missing.json")]) == 2
+    (tmp_path / "bad.json").write_text("{", encoding="utf-8")
+    assert main(["compare", "--input", str(tmp_path / "bad.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("cannot read") == 2 and "Traceback" not in err
 
 
 def test_fly_help_explains_the_instruction(capsys):

@@ -9,19 +9,34 @@ import pipeline  # noqa: F401
 from pipeline.agents import make_guided_env, make_model
 from pipeline.episodes import EpisodeResult
 from pipeline.evaluation import (
+    ABLATIONS,
+    HOLDOUT,
+    SHUFFLED_REGION,
+    SLIP_STEPS,
+    Ablation,
     EpisodeRecord,
+    PathKeeping,
     curriculum_suites,
     episode_seed,
     episodes_table,
     fly_suites,
+    holdout_suite,
+    leg_box,
     per_path,
     pilot_policy,
     policy_of,
     suite_metrics,
     summarize,
+    wilson_interval,
 )
+from pipeline.guidance import SENSORS
+from pipeline.lexicon import default_lexicon
 from pipeline.params import parse_params
-from pipeline.suites import SEEN, paper_average, suite, suite_names
+from pipeline.pilot import ScriptedPilot
+from pipeline.regions import region_of
+from pipeline.reward import PathProgress
+from pipeline.routes import is_demanding, is_valid_route
+from pipeline.suites import SEEN, paper_average, suite, suite_names, training_routes
 
 # SPEC section 4, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
 TC, TL, TR = "top center", "top left", "top right"
@@ -92,7 +107,7 @@ def test_evaluation_seeds_are_distinct_and_far_from_training_seeds():
         episode_seed(0, 1, 1000)
 
 
-def record(suite_name, number, episode, reward, success, reached, length, landed, steps=100):
+def record(suite_name, number, episode, reward, success, reached, length, landed, steps=100, stray=0, off=0):
     result = EpisodeResult(
         path=f"path {number}",
         seed=episode,
@@ -105,15 +120,15 @@ def record(suite_name, number, episode, reward, success, reached, length, landed
         crashed=not success,
         trajectory=[(1.0, 2.0), (1.5, 2.5), (2.0, 3.0)],
     )
-    return EpisodeRecord(suite_name, number, "agent", episode, result)
+    return EpisodeRecord(suite_name, number, "agent", episode, result, off_path_steps=off, longest_stray=stray)
 
 
 def hand_made_episodes() -> pd.DataFrame:
     records = [
-        record("seen", 1, 0, 200.0, True, 3, 3, True, steps=300),
-        record("seen", 1, 1, -100.0, False, 2, 3, False, steps=100),
+        record("seen", 1, 0, 200.0, True, 3, 3, True, steps=300, off=30),
+        record("seen", 1, 1, -100.0, False, 2, 3, False, steps=100, off=60, stray=60),
         record("seen", 2, 0, 50.0, False, 1, 4, True, steps=200),
-        record("unseen", 1, 0, 10.0, True, 5, 5, True, steps=400),
+        record("unseen", 1, 0, 10.0, True, 5, 5, True, steps=400, off=100, stray=SLIP_STEPS + 1),
     ]
     return episodes_table(records).to_pandas()
 
@@ -124,6 +139,9 @@ def test_summary_metrics_on_hand_made_episodes():
     assert seen["reward"] == pytest.approx(50.0)
     assert seen["reward_std"] == pytest.approx(np.std([200.0, -100.0, 50.0]), abs=0.01)
     assert seen["success_rate"] == pytest.approx(1 / 3, abs=1e-4)
+    assert seen["faithful_rate"] == pytest.approx(1 / 3, abs=1e-4)
+    assert seen["success_ci95"] == wilson_interval(1, 3)
+    assert seen["off_path_share"] == pytest.approx(90 / 600, abs=1e-4)
     assert seen["completion"] == pytest.approx((1 + 2 / 3 + 1 / 4) / 3, abs=1e-4)
     assert seen["landing_rate"] == pytest.approx(2 / 3, abs=1e-4)
     assert seen["mean_length"] == pytest.approx(200.0)
@@ -135,13 +153,21 @@ def test_per_path_and_suite_metrics_on_hand_made_episodes():
     rows = per_path(episodes)
     assert list(zip(rows.suite, rows.path_number, strict=True)) == [("seen", 1), ("seen", 2), ("unseen", 1)]
     assert rows.reward.tolist() == [50.0, 50.0, 10.0] and rows.reward_std.tolist() == [150.0, 0.0, 0.0]
+    assert rows.success_rate.tolist() == [0.5, 0.0, 1.0]
+    assert rows.success_low.iloc[0] == wilson_interval(1, 2)[0]
     metrics = suite_metrics(episodes, {"seen": 192.94, "unseen": None})
     assert metrics["seen"]["paper_reward"] == 192.94 and metrics["unseen"]["paper_reward"] is None
-    assert metrics["seen"]["paths"] == {
-        "1": {"reward": 50.0, "success_rate": 0.5},
-        "2": {"reward": 50.0, "success_rate": 0.0},
-    }
-    assert metrics["unseen"]["success_rate"] == 1.0
+    assert "paths" not in metrics["seen"]  # per-path numbers are in paths.csv
+    # A success that strayed too long off its path is not faithful.
+    assert metrics["unseen"]["success_rate"] == 1.0 and metrics["unseen"]["faithful_rate"] == 0.0
+
+
+def test_wilson_intervals_match_the_textbook_formula():
+    for successes, trials in [(0, 10), (7, 10), (10, 10), (45, 50)]:
+        p, z = successes / trials, 1.959964
+        centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+        half = z / (1 + z * z / trials) * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials))
+        assert wilson_interval(successes, trials) == pytest.approx([centre - half, centre + half], abs=1e-4)
 
 
 def test_trajectories_are_kept_every_second_step():
@@ -153,7 +179,7 @@ def test_trajectories_are_kept_every_second_step():
 def test_the_pilot_flies_the_suites_it_is_given():
     env = gym.make("GuidedLunarLander-v0")
     suites = {name: entries[:1] for name, entries in curriculum_suites(["te"], ["unseen_telugu"]).items()}
-    records = fly_suites(env, pilot_policy, suites, episodes=2, seed=0, pilot="pilot")
+    records = fly_suites(env, pilot_policy, suites, episodes=2, seed=0, condition="pilot")
     assert [(r.suite, r.path_number, r.episode) for r in records] == [
         (SEEN, 1, 0),
         (SEEN, 1, 1),
@@ -176,3 +202,135 @@ def test_agent_evaluation_is_deterministic_for_a_seed(default_params_document, g
 
     assert flown(0) == flown(0)
     assert flown(0) != flown(1)
+
+
+def test_a_legs_box_holds_a_diagonals_two_corners_and_nothing_for_a_straight_leg():
+    assert leg_box("top right", "middle center") == {"top center", "middle right"}
+    assert leg_box("top center", "middle center") == set()
+    assert leg_box("top left", "top right") == {"top center"}  # a jump: the region in between
+
+
+def steps_through(keeping: PathKeeping, visits: list[tuple[str, int, str, int]]) -> PathKeeping:
+    """Feed ``PathKeeping`` (region, steps, target region, waypoints reached) runs, as run_episode would."""
+    keeping({})  # the reset
+    for region, steps, target, reached in visits:
+        for _ in range(steps):
+            keeping({"region": region, "target_region": target, "waypoints_reached": reached})
+    return keeping
+
+
+def test_path_keeping_allows_a_corner_cut_and_a_short_slip_but_not_a_detour():
+    route = ["top center", "top right", "middle center", "bottom center"]
+    cut = steps_through(
+        PathKeeping(route),
+        [
+            ("top center", 50, "top right", 1),
+            ("top right", 50, "middle center", 2),
+            ("middle right", 200, "middle center", 2),
+            ("bottom right", SLIP_STEPS, "middle center", 2),
+            ("middle center", 30, "bottom center", 3),
+        ],
+    )
+    assert cut.longest_stray == SLIP_STEPS and cut.off_path_steps == 200 + SLIP_STEPS and cut.steps == 370
+    detour = steps_through(
+        PathKeeping(route), [("top center", 50, "top right", 1), ("top left", SLIP_STEPS + 1, "top right", 1)]
+    )
+    assert detour.longest_stray == SLIP_STEPS + 1
+    # Once the last waypoint is reached only the landing is left: rising over the pad is no detour.
+    landing = steps_through(PathKeeping(route), [("middle center", 100, "bottom center", 4)])
+    assert landing.longest_stray == 0 and landing.off_path_steps == 100
+
+
+class TourPilot(ScriptedPilot):
+    """The scripted pilot flying a fixed tour, whatever the env's instruction says (text-blind)."""
+
+    TOUR = [
+        "top center",
+        "top right",
+        "middle right",
+        "middle center",
+        "middle left",
+        "top left",
+        "middle left",
+        "middle center",
+        "bottom center",
+    ]
+
+    def __init__(self, env) -> None:
+        super().__init__()
+        self.tour = PathProgress(default_lexicon().make_path(self.TOUR, "en"))
+        self.instructed = env.unwrapped.reward_fn
+
+    def act(self, env):
+        # Fly the tour's progress instead of the instruction's; the env keeps scoring the instruction.
+        self.tour.update(region_of(*env.lander.position))
+        instructed, self.instructed.progress = self.instructed.progress, self.tour
+        try:
+            return super().act(env)
+        finally:
+            self.instructed.progress = instructed
+
+
+def tour_policy(env):
+    pilot, unwrapped = TourPilot(env), env.unwrapped
+    return lambda _observation: pilot.act(unwrapped)
+
+
+def test_a_text_blind_tour_succeeds_on_the_seen_paths_but_is_not_faithful():
+    env = gym.make("GuidedLunarLander-v0", languages=["en"])
+    records = fly_suites(env, tour_policy, curriculum_suites(["en"], []), episodes=1, seed=0)
+    assert sum(r.result.success for r in records) >= 8  # of the 9 seen paths: success cannot tell
+    assert not any(r.faithful for r in records)
+
+
+@pytest.mark.parametrize(
+    ("languages", "extra"), [(["te"], ["unseen_telugu"]), (["en", "te", "ta", "ml"], ["mixed", "unseen_multi"])]
+)
+def test_the_scripted_pilot_is_faithful_on_every_suite(languages, extra):
+    env = gym.make("GuidedLunarLander-v0")
+    suites = curriculum_suites(languages, extra, holdout=(50, 2024))
+    table = episodes_table(fly_suites(env, pilot_policy, suites, episodes=2, seed=0, condition="pilot")).to_pandas()
+    for name, episodes in table.groupby("suite"):
+        assert episodes.success.mean() >= 0.95, name
+        assert episodes.faithful.mean() >= 0.95, name
+
+
+def test_the_holdout_suite_is_new_valid_demanding_and_its_own():
+    paper = {tuple(r) for r in training_routes()} | {e.path.regions for n in suite_names() for e in suite(n)}
+    multi = holdout_suite(["en", "te", "ta", "ml"], 50, seed=2024)
+    routes = [entry.path.regions for entry in multi]
+    assert len(set(routes)) == 50 and not set(routes) & paper
+    assert all(is_valid_route(r) and 3 <= len(r) <= 8 for r in routes)
+    assert sum(map(is_demanding, routes)) >= 25
+    assert len({lang for entry in multi for lang in entry.path.languages}) == 4  # mixed languages
+    telugu = holdout_suite(["te"], 50, seed=2024)
+    assert [e.path.regions for e in telugu] == routes and {lang for e in telugu for lang in e.path.languages} == {"te"}
+    assert [e.path for e in holdout_suite(["en", "te", "ta", "ml"], 50, seed=2024)] == [e.path for e in multi]
+    assert [e.path.regions for e in holdout_suite(["te"], 50, seed=7)] != routes
+    assert list(curriculum_suites(["te"], [], holdout=(50, 2024))) == [SEEN, HOLDOUT]
+
+
+def test_the_shuffled_text_is_a_derangement():
+    assert sorted(SHUFFLED_REGION.values()) == sorted(SHUFFLED_REGION)
+    assert all(region != shown for region, shown in SHUFFLED_REGION.items())
+
+
+def test_ablations_change_only_their_part_of_the_observation(guidance):
+    env = make_guided_env(["te"], guidance)
+    d = guidance.embedding_dim
+    frame, text = slice(SENSORS, SENSORS + d), slice(SENSORS + d, SENSORS + 2 * d)
+    lexicon = default_lexicon()
+    for name in ABLATIONS:
+        full, _ = env.reset(seed=3)
+        ablated, _ = Ablation(env, name, guidance).reset(seed=3)
+        assert np.array_equal(ablated[:SENSORS], full[:SENSORS])
+        kept, changed = (frame, text) if name.startswith("text") else (text, frame)
+        assert np.array_equal(ablated[kept], full[kept])
+        target = env.unwrapped.progress.target
+        if name == "text_shuffled":
+            other = guidance.text_embedding(lexicon.phrase(SHUFFLED_REGION[target.region], target.language))
+            assert np.allclose(ablated[changed], other) and not np.allclose(ablated[changed], full[changed])
+        else:
+            assert not ablated[changed].any()
+    with pytest.raises(ValueError, match="text_zeroed"):
+        Ablation(env, "no_text", guidance)

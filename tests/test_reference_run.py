@@ -1,5 +1,5 @@
-"""The committed reference run: its metrics files have the schema the stages write, and the
-README's results table quotes them exactly (values are not checked: they are what the run gave)."""
+"""The committed reference run: its metrics files have the schema the stages write, and the README
+quotes them and the seed summary exactly (values are not checked: they are what the runs gave)."""
 
 import json
 import re
@@ -8,30 +8,50 @@ import pytest
 import yaml
 from conftest import ROOT
 
-from pipeline.compare import averages_markdown, comparison_markdown, evaluated_runs, runs_by_algo, seeds_markdown
-from pipeline.evaluation import SUMMARY_KEYS
+from pipeline.compare import (
+    averages_markdown,
+    comparison_markdown,
+    evaluated_runs,
+    runs_by_algo,
+    summary_document,
+    summary_markdown,
+)
+from pipeline.evaluation import ABLATIONS, HOLDOUT, SUMMARY_KEYS
 from pipeline.params import ALGOS, load_params
 from pipeline.suites import SEEN
 
 PARAMS = load_params(ROOT / "params.yaml")
-RESULTS_TABLE = re.compile(r"<!-- reference-run -->\n(.*?)<!-- /reference-run -->", re.S)
 
 
 def read(path: str) -> dict | list:
     return json.loads((ROOT / path).read_text(encoding="utf-8"))
 
 
+def readme_block(marker: str) -> str:
+    match = re.search(
+        rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", (ROOT / "README.md").read_text(encoding="utf-8"), re.S
+    )
+    assert match, f"README.md has no <!-- {marker} --> block"
+    return match.group(1).strip()
+
+
 @pytest.mark.parametrize("curriculum", list(PARAMS.curricula))
 def test_evaluation_metrics_have_the_evaluate_stages_schema(curriculum):
+    suites = [SEEN, *PARAMS.evaluate.suites[curriculum], HOLDOUT]
     metrics = read(f"reports/eval/{curriculum}/metrics.json")
-    assert list(metrics) == [SEEN, *PARAMS.evaluate.suites[curriculum]]
-    for entry in metrics.values():
-        assert set(entry) == {*SUMMARY_KEYS, "paper_reward", "paths"}
-        assert all(isinstance(entry[key], int | float) for key in SUMMARY_KEYS)
-        assert 0 <= entry["success_rate"] <= 1 and 0 <= entry["completion"] <= 1
-        assert entry["episodes"] == PARAMS.evaluate.episodes * len(entry["paths"])
-        for path in entry["paths"].values():
-            assert set(path) == {"reward", "success_rate"}
+    assert list(metrics) == suites
+    for name, entry in metrics.items():
+        assert set(entry) == {*SUMMARY_KEYS, "paper_reward"}
+        for rate in ("success", "faithful"):
+            low, high = entry[f"{rate}_ci95"]
+            assert 0 <= low <= entry[f"{rate}_rate"] <= high <= 1
+        assert entry["faithful_rate"] <= entry["success_rate"]
+        per_path = PARAMS.evaluate.holdout.episodes if name == HOLDOUT else PARAMS.evaluate.episodes
+        assert entry["episodes"] % per_path == 0
+    numbers = sum(len(v) if isinstance(v, list) else 1 for entry in metrics.values() for v in entry.values())
+    assert numbers <= 60  # `dvc metrics show` stays readable
+    for condition in ("pilot", *(f"ablations/{a}" for a in ABLATIONS)):
+        assert list(read(f"reports/eval/{curriculum}/{condition}.json")) == suites
 
 
 @pytest.mark.parametrize("curriculum", list(PARAMS.curricula))
@@ -50,57 +70,39 @@ def test_encoder_and_embedding_metrics_have_their_schema():
     assert "best_validation_loss" in read("reports/encoders/metrics.json")
 
 
-def readme_rows() -> list[list[str]]:
-    match = RESULTS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
-    assert match, "README.md has no <!-- reference-run --> table"
-    rows = [line.strip("|").split("|") for line in match.group(1).strip().splitlines()[2:]]
-    return [[cell.strip() for cell in row] for row in rows]
+def reference_run_rows() -> list[str]:
+    """The README's seed-0 table, made from the committed metrics files."""
+    rows = []
+    for curriculum in PARAMS.curricula:
+        metrics = read(f"reports/eval/{curriculum}/metrics.json")
+        ablated = {a: read(f"reports/eval/{curriculum}/ablations/{a}.json") for a in ABLATIONS}
+        pilot = read(f"reports/eval/{curriculum}/pilot.json")
+        for name, m in metrics.items():
+            paper = "–" if m["paper_reward"] is None else f"{m['paper_reward']:g}"
+            cells = [
+                curriculum,
+                name,
+                *(
+                    f"{m[f'{r}_rate']:.0%} [{m[f'{r}_ci95'][0]:.0%}, {m[f'{r}_ci95'][1]:.0%}]"
+                    for r in ("success", "faithful")
+                ),
+                f"{m['reward']:.1f}",
+                paper,
+                *(f"{ablated[a][name]['success_rate']:.0%}" for a in ABLATIONS),
+                f"{pilot[name]['success_rate']:.0%}",
+                str(m["episodes"]),
+            ]
+            rows.append("| " + " | ".join(cells) + " |")
+    return rows
 
 
 def test_the_readme_quotes_the_committed_metrics():
-    rows = readme_rows()
-    expected = []
-    for curriculum in PARAMS.curricula:
-        for name, entry in read(f"reports/eval/{curriculum}/metrics.json").items():
-            paper = "–" if entry["paper_reward"] is None else f"{entry['paper_reward']:g}"
-            expected.append(
-                [
-                    curriculum,
-                    name,
-                    f"{entry['success_rate']:.0%}",
-                    f"{entry['completion']:.0%}",
-                    f"{entry['reward']:.1f}",
-                    paper,
-                ]
-            )
-    assert [row[:6] for row in rows] == expected
-
-
-EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the committed experiments
-EXPERIMENTS_TABLE = re.compile(r"<!-- experiments -->\n(.*?)<!-- /experiments -->", re.S)
-
-
-def experiments() -> list:
-    return read(EXPERIMENTS_FILE)
-
-
-def test_the_committed_experiments_hold_sac_ppo_and_ddpg_and_sac_is_the_reference_run():
-    chosen = runs_by_algo(experiments())
-    assert set(chosen) == set(ALGOS)
-    for curriculum in PARAMS.curricula:
-        assert chosen["sac"][1][curriculum] == read(f"reports/eval/{curriculum}/metrics.json")
-
-
-def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
-    match = EXPERIMENTS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
-    assert match, "README.md has no <!-- experiments --> table"
-    assert match.group(1).strip() == averages_markdown(experiments()).strip()
-    page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
-    assert comparison_markdown(experiments()).strip() in page
+    table = readme_block("reference-run").splitlines()
+    assert table[2:] == reference_run_rows()
 
 
 SEEDS_FILE = "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
-SEEDS_TABLE = re.compile(r"<!-- seeds -->\n(.*?)<!-- /seeds -->", re.S)
+SUMMARY_FILE = "reports/summary.json"
 
 
 def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():
@@ -109,12 +111,25 @@ def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed()
     assert runs[0][2] == committed, "reports/seeds.json's first run is not the committed params.yaml"
     for name, _, params in runs:
         assert {**params, "seed": committed["seed"]} == committed, f"{name} differs in more than the seed"
-    assert len({params["seed"] for _, _, params in runs}) >= 2
     for curriculum in PARAMS.curricula:
         assert runs[0][1][curriculum] == read(f"reports/eval/{curriculum}/metrics.json")
 
 
-def test_the_readme_quotes_the_seed_summary():
-    match = SEEDS_TABLE.search((ROOT / "README.md").read_text(encoding="utf-8"))
-    assert match, "README.md has no <!-- seeds --> table"
-    assert match.group(1).strip() == seeds_markdown(read(SEEDS_FILE)).strip()
+def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it():
+    summary = read(SUMMARY_FILE)
+    assert summary == summary_document(read(SEEDS_FILE))
+    assert readme_block("summary") == summary_markdown(summary).strip()
+    for curriculum in PARAMS.curricula:
+        assert set(summary["sac"]["ablations"]) == set(ABLATIONS)
+        assert list(summary["sac"][curriculum]) == [SEEN, *PARAMS.evaluate.suites[curriculum], HOLDOUT]
+
+
+EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments
+
+
+def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
+    experiments = read(EXPERIMENTS_FILE)
+    assert set(runs_by_algo(experiments)) == set(ALGOS)
+    assert readme_block("experiments") == averages_markdown(experiments).strip()
+    page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
+    assert comparison_markdown(experiments).strip() in page

@@ -17,6 +17,8 @@ import pytest
 import yaml
 from conftest import ROOT, with_overrides
 
+from pipeline.evaluation import ABLATIONS, SUMMARY_KEYS
+
 STAGES = (
     "collect",
     "pairs",
@@ -125,19 +127,36 @@ def test_metrics_and_plots_are_wired(project):
 
 
 @pytest.mark.parametrize(
-    ("curriculum", "suites"), [("telugu", {"seen", "unseen_telugu"}), ("multi", {"seen", "mixed", "unseen_multi"})]
+    ("curriculum", "suites"),
+    [("telugu", ["seen", "unseen_telugu", "holdout"]), ("multi", ["seen", "mixed", "unseen_multi", "holdout"])],
 )
 def test_evaluation_writes_metrics_per_suite_and_every_episode(project, curriculum, suites):
-    metrics = json.loads((project / "reports/eval" / curriculum / "metrics.json").read_text())
-    assert set(metrics) == suites
+    folder = project / "reports/eval" / curriculum
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert list(metrics) == suites
     for name, entry in metrics.items():
-        assert {"reward", "reward_std", "success_rate", "completion", "landing_rate", "mean_length"} <= set(entry)
-        assert entry["paper_reward"] is not None, name  # the paper gives every average of SAC
-    assert set(json.loads((project / "reports/eval" / curriculum / "pilot.json").read_text())) == suites
-    paths = pd.read_csv(project / "reports/eval" / curriculum / "paths.csv")
-    assert len(paths) == sum(len(entry["paths"]) for entry in metrics.values())
+        assert set(entry) == {*SUMMARY_KEYS, "paper_reward"}
+        assert (entry["paper_reward"] is None) == (name == "holdout"), name  # the paper gives every SAC average
+        low, high = entry["success_ci95"]
+        assert 0 <= low <= entry["success_rate"] <= high <= 1
+    for condition in ("pilot", *(f"ablations/{a}" for a in ABLATIONS)):
+        other = json.loads((folder / f"{condition}.json").read_text())
+        assert list(other) == suites and set(other["seen"]) == set(SUMMARY_KEYS), condition
+    paths = pd.read_csv(folder / "paths.csv")
+    assert len(paths) == sum(entry["episodes"] for entry in metrics.values())  # 1 episode per path
+    assert {f"{c}_success_rate" for c in ("pilot", *ABLATIONS)} <= set(paths.columns)
     episodes = pd.read_parquet(project / "data/eval" / curriculum / "episodes.parquet")
-    assert set(episodes.pilot) == {"agent", "pilot"} and len(episodes) == 2 * len(paths)  # 1 episode per path
+    assert set(episodes.condition) == {"agent", "pilot", *ABLATIONS} and len(episodes) == 5 * len(paths)
+
+
+def test_dvc_metrics_show_stays_readable(project):
+    shown = dvc("metrics", "show", "--json", cwd=project)
+    document = json.loads(shown)
+    files = next(iter(document.values()))["data"]
+    for name in ("metrics.json", "pilot.json", "ablations/text_zeroed.json"):
+        data = files[f"reports/eval/multi/{name}"]["data"]
+        numbers = sum(len(v) if isinstance(v, list) else 1 for entry in data.values() for v in entry.values())
+        assert numbers <= 60, (name, numbers)
 
 
 def test_the_report_renders_with_every_picture_it_links(project):

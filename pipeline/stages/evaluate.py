@@ -1,16 +1,18 @@
 """Stage ``evaluate`` (a DVC matrix over the curricula): fly the trained agent on its suites.
 
 ``python -m pipeline.stages.evaluate <curriculum>``. The agent of ``train_agent`` flies the
-``seen`` suite and the suites of ``evaluate.suites.<curriculum>``, ``evaluate.episodes`` episodes a
-path, deterministic actions, seeds disjoint from training; the scripted pilot flies the same
-episodes. Outputs:
+``seen`` suite, the suites of ``evaluate.suites.<curriculum>`` (``evaluate.episodes`` episodes a
+path) and the generated ``holdout`` suite (``evaluate.holdout``), deterministic actions, seeds
+disjoint from training. On the same episodes fly the scripted pilot and the agent's three
+ablations (``evaluate.ablation_episodes`` a path; ``pipeline.evaluation``). Outputs:
 
-* ``reports/eval/<curriculum>/metrics.json``: per suite, the agent's mean and std of the paper's
-  reward, success, completion, landing rate, episode length, the paper's average, and per path
-  reward and success (DVC metrics: ``dvc metrics diff``, ``dvc exp show``);
+* ``reports/eval/<curriculum>/metrics.json``: per suite, the agent's success and faithful success
+  with 95% Wilson intervals, the mean and std of the paper's reward, completion, landing rate,
+  share of steps off the path, episode length, and the paper's average (DVC metrics);
+* ``reports/eval/<curriculum>/pilot.json`` and ``ablations/<ablation>.json``: the same summary for
+  the pilot and for each ablation (DVC metrics);
 * ``reports/eval/<curriculum>/paths.csv``: one row per path, the agent's numbers and the pilot's
-  success and reward beside them (DVC plots);
-* ``reports/eval/<curriculum>/pilot.json``: the pilot's summary per suite (the oracle row);
+  and each ablation's success beside them (DVC plots);
 * ``data/eval/<curriculum>/episodes.parquet``: every episode with its trajectory (for the report).
 """
 
@@ -25,7 +27,13 @@ import gymnasium as gym
 from pipeline.agents import load_agent, make_guided_env
 from pipeline.datasets import write_table
 from pipeline.evaluation import (
+    ABLATIONS,
+    ABLATIONS_DIR,
+    AGENT,
     EPISODES_SCHEMA,
+    HOLDOUT,
+    PILOT,
+    Ablation,
     curriculum_suites,
     episodes_table,
     fly_suites,
@@ -33,24 +41,41 @@ from pipeline.evaluation import (
     pilot_policy,
     policy_of,
     suite_metrics,
-    summarize,
 )
-from pipeline.params import PARAMS_FILE, ParamsError, load_params
+from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
 from pipeline.stages import paths
 from pipeline.suites import paper_average
 
 EPISODES_FILE = "episodes.parquet"
 
 
+def metrics_file(curriculum: str, condition: str):
+    """Where the summary of one condition (agent, pilot or an ablation) of a curriculum is written."""
+    folder = paths.EVAL_REPORT / curriculum
+    if condition == AGENT:
+        return folder / "metrics.json"
+    if condition == PILOT:
+        return folder / "pilot.json"
+    return folder / ABLATIONS_DIR / f"{condition}.json"
+
+
+def write_json(file, document: dict) -> None:
+    file.parent.mkdir(parents=True, exist_ok=True)
+    file.write_text(json.dumps(document, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
-    params = load_params()
+    params: Params = load_params()
     if len(argv) != 1 or argv[0] not in params.curricula:
         raise ParamsError(f"usage: evaluate <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
     curriculum = argv[0]
     languages = params.curricula[curriculum]
+    settings = params.evaluate
     model, record, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
-    suites = curriculum_suites(languages, params.evaluate.suites[curriculum])
+    holdout = (settings.holdout.paths, settings.holdout.seed)
+    suites = curriculum_suites(languages, settings.suites[curriculum], holdout=holdout)
+    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
 
     report, data = paths.EVAL_REPORT / curriculum, paths.EVAL_EPISODES / curriculum
     for folder in (report, data):
@@ -58,26 +83,34 @@ def main(argv: list[str] | None = None) -> None:
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
 
-    episodes = params.evaluate.episodes
-    agent_records = fly_suites(make_guided_env(languages, guidance), policy_of(model), suites, episodes, params.seed)
-    pilot_env = gym.make("GuidedLunarLander-v0")
-    pilot_records = fly_suites(pilot_env, pilot_policy, suites, episodes, params.seed, pilot="pilot")
-    table = episodes_table(agent_records + pilot_records)
+    def fly(env: gym.Env, policy_for, condition: str, episodes: int, holdout_episodes: int) -> list:
+        records = fly_suites(env, policy_for, paper_suites, episodes, params.seed, condition)
+        return records + fly_suites(
+            env, policy_for, {HOLDOUT: suites[HOLDOUT]}, holdout_episodes, params.seed, condition
+        )
+
+    agent_env = make_guided_env(languages, guidance)
+    records = fly(agent_env, policy_of(model), AGENT, settings.episodes, settings.holdout.episodes)
+    records += fly(gym.make("GuidedLunarLander-v0"), pilot_policy, PILOT, settings.episodes, settings.holdout.episodes)
+    ablation_episodes = (settings.ablation_episodes, min(settings.ablation_episodes, settings.holdout.episodes))
+    for ablation in ABLATIONS:
+        records += fly(Ablation(agent_env, ablation, guidance), policy_of(model), ablation, *ablation_episodes)
+    table = episodes_table(records)
     write_table(table, data / EPISODES_FILE, EPISODES_SCHEMA)
 
     frame = table.drop_columns(["trajectory_x", "trajectory_y"]).to_pandas()
-    agent, pilot = frame[frame.pilot == "agent"], frame[frame.pilot == "pilot"]
     algo = record["algo"]
-    paper = {name: paper_average(name, languages, algo) for name in suites}
-    metrics = suite_metrics(agent, paper)
-    (report / "metrics.json").write_text(json.dumps(metrics, indent=2, ensure_ascii=False) + "\n")
-    pilot_summary = {name: summarize(group) for name, group in pilot.groupby("suite", sort=False)}
-    (report / "pilot.json").write_text(json.dumps(pilot_summary, indent=2) + "\n")
+    paper = {name: paper_average(name, languages, algo) for name in paper_suites}  # none for holdout
+    summaries = {}
+    for condition, group in frame.groupby("condition", sort=False):
+        summaries[condition] = suite_metrics(group, paper if condition == AGENT else None)
+        write_json(metrics_file(curriculum, condition), summaries[condition])
 
-    rows = per_path(agent).drop(columns="pilot")
-    oracle = per_path(pilot)
-    rows["pilot_success_rate"] = oracle.success_rate.to_numpy()
-    rows["pilot_reward"] = oracle.reward.to_numpy()
+    rows = per_path(frame[frame.condition == AGENT]).drop(columns="condition")
+    for condition in (PILOT, *ABLATIONS):
+        other = per_path(frame[frame.condition == condition])
+        rows[f"{condition}_success_rate"] = other.success_rate.to_numpy()
+    rows["pilot_reward"] = per_path(frame[frame.condition == PILOT]).reward.to_numpy()
     paper_rewards = {
         (name, number): entry.paper_reward.get(algo)
         for name, entries in suites.items()
@@ -88,12 +121,17 @@ def main(argv: list[str] | None = None) -> None:
     rows.to_csv(report / "paths.csv", index=False)
 
     for name in suites:
-        m = metrics[name]
+        m = summaries[AGENT][name]
+        ablated = ", ".join(f"{a} {summaries[a][name]['success_rate']:.0%}" for a in ABLATIONS)
         print(
-            f"evaluate {curriculum} ({algo}) on {name}: success {m['success_rate']:.0%}, "
-            f"completion {m['completion']:.0%}, reward {m['reward']:.1f} (paper {m['paper_reward']}); "
-            f"pilot success {pilot_summary[name]['success_rate']:.0%}"
+            f"evaluate {curriculum} ({algo}) on {name}: success {m['success_rate']:.0%} "
+            f"{_interval(m['success_ci95'])}, faithful {m['faithful_rate']:.0%}, reward {m['reward']:.1f} "
+            f"(paper {m['paper_reward']}); pilot success {summaries[PILOT][name]['success_rate']:.0%}; {ablated}"
         )
+
+
+def _interval(ci: list[float]) -> str:
+    return f"[{ci[0]:.0%}, {ci[1]:.0%}]"
 
 
 if __name__ == "__main__":

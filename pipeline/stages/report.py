@@ -19,14 +19,13 @@ from matplotlib.patches import Rectangle
 
 from pipeline.agents import load_agent
 from pipeline.datasets import read_table
-from pipeline.evaluation import EPISODES_SCHEMA, curriculum_suites
+from pipeline.evaluation import ABLATIONS, AGENT, EPISODES_SCHEMA, PILOT, SLIP_STEPS, curriculum_suites, title
 from pipeline.flight import flight_images, fly, write_gif
 from pipeline.params import Params, load_params
 from pipeline.plots import save_figure
 from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds
 from pipeline.stages import paths
-from pipeline.stages.evaluate import EPISODES_FILE
-from pipeline.suites import suite_title
+from pipeline.stages.evaluate import EPISODES_FILE, metrics_file
 
 CURVES = ("success_rate", "mean_reward", "completion", "mean_length")
 PAD_HALF_WIDTH = 2.0  # LunarLander's helipad: 2 of its 10 terrain chunks of 2 world units
@@ -99,18 +98,27 @@ def percent(value: float) -> str:
     return f"{value:.0%}"
 
 
+def rate(summary: dict, name: str) -> str:
+    """A rate of a summary with its 95% interval: ``"90% [82, 95]"``."""
+    low, high = summary[f"{name}_ci95"]
+    return f"{summary[f'{name}_rate']:.0%} [{low:.0%}, {high:.0%}]"
+
+
 def suite_table(rows: pd.DataFrame, entries: list) -> str:
     """Markdown: one row per path, this run beside the paper (where it gives a number)."""
     lines = [
-        "| # | path | paper reward | reward (mean ± std) | success | completion | landing | steps | pilot success |",
-        "|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| # | path | paper reward | reward (mean ± std) | success | faithful | completion | landing | steps "
+        "| text zeroed | text shuffled | frame zeroed | pilot success |",
+        "|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in rows.itertuples():
         paper = "–" if pd.isna(row.paper_reward) else f"{row.paper_reward:g}"
         lines.append(
             f"| {row.path_number} | {entries[row.path_number - 1].path.instruction} | {paper} | "
-            f"{row.reward:.1f} ± {row.reward_std:.1f} | {percent(row.success_rate)} | {percent(row.completion)} | "
-            f"{percent(row.landing_rate)} | {row.mean_length:.0f} | {percent(row.pilot_success_rate)} |"
+            f"{row.reward:.1f} ± {row.reward_std:.1f} | {percent(row.success_rate)} | {percent(row.faithful_rate)} | "
+            f"{percent(row.completion)} | {percent(row.landing_rate)} | {row.mean_length:.0f} | "
+            f"{percent(row.text_zeroed_success_rate)} | {percent(row.text_shuffled_success_rate)} | "
+            f"{percent(row.frame_zeroed_success_rate)} | {percent(row.pilot_success_rate)} |"
         )
     return "\n".join(lines)
 
@@ -124,39 +132,50 @@ def gif_flight(episodes: pd.DataFrame) -> pd.Series:
 def curriculum_section(params: Params, curriculum: str, figures: FilePath) -> tuple[list[str], list[str]]:
     """(headline table rows, page section) of one curriculum; draws its figures."""
     languages = params.curricula[curriculum]
-    evaluation = paths.EVAL_REPORT / curriculum
-    metrics = read_json(evaluation / "metrics.json", f"evaluate@{curriculum}")
-    pilot = read_json(evaluation / "pilot.json", f"evaluate@{curriculum}")
-    rows = pd.read_csv(evaluation / "paths.csv")
-    table = read_table(paths.EVAL_EPISODES / curriculum / EPISODES_FILE, EPISODES_SCHEMA, f"evaluate@{curriculum}")
+    made_by = f"evaluate@{curriculum}"
+    summaries = {c: read_json(metrics_file(curriculum, c), made_by) for c in (AGENT, PILOT, *ABLATIONS)}
+    rows = pd.read_csv(paths.EVAL_REPORT / curriculum / "paths.csv")
+    table = read_table(paths.EVAL_EPISODES / curriculum / EPISODES_FILE, EPISODES_SCHEMA, made_by)
     episodes = table.to_pandas()
-    agent_episodes = episodes[episodes.pilot == "agent"]
+    agent_episodes = episodes[episodes.condition == AGENT]
     model, record, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
+    holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
 
     headline, section = [], [f"## The {curriculum} agent ({', '.join(languages)})", ""]
-    for name, entries in curriculum_suites(languages, params.evaluate.suites[curriculum]).items():
-        m, p = metrics[name], pilot[name]
+    for name, entries in curriculum_suites(languages, params.evaluate.suites[curriculum], holdout).items():
+        m, p = summaries[AGENT][name], summaries[PILOT][name]
         paper = "–" if m["paper_reward"] is None else f"{m['paper_reward']:g}"
+        ablated = " | ".join(rate(summaries[a][name], "success") for a in ABLATIONS)
         headline.append(
-            f"| {curriculum} | {suite_title(name)} | {len(entries)} | {paper} "
-            f"| {m['reward']:.1f} ± {m['reward_std']:.1f} "
-            f"| {percent(m['success_rate'])} | {percent(m['completion'])} | {percent(m['landing_rate'])} "
-            f"| {percent(p['success_rate'])} | {p['reward']:.1f} |"
+            f"| {curriculum} | {name} | {len(entries)} | {m['episodes']} | {paper} "
+            f"| {m['reward']:.1f} ± {m['reward_std']:.1f} | {rate(m, 'success')} | {rate(m, 'faithful')} "
+            f"| {percent(m['off_path_share'])} | {ablated} | {rate(p, 'success')} |"
         )
         suite_episodes = agent_episodes[agent_episodes.suite == name]
         stem = f"{curriculum}_{name}"
-        plot_trajectories(suite_episodes, f"{curriculum} agent: {suite_title(name)}", figures / f"{stem}.png")
+        plot_trajectories(suite_episodes, f"{curriculum} agent: {title(name)}", figures / f"{stem}.png")
         chosen = gif_flight(suite_episodes)
         path = entries[int(chosen.path_number) - 1].path
         flight = fly(model, guidance, path, seed=int(chosen.seed), record_frames=True)
         outcome = "success" if flight.result.success else "failed"
-        title = f"{name} path {chosen.path_number}, seed {chosen.seed}: {outcome}"
-        write_gif(flight_images(flight, path, title), figures / f"{stem}.gif")
+        caption = f"{name} path {chosen.path_number}, seed {chosen.seed}: {outcome}"
+        write_gif(flight_images(flight, path, caption), figures / f"{stem}.gif")
+        ablation_lines = [
+            f"| {condition.replace('_', ' ')} | {rate(summaries[condition][name], 'success')} "
+            f"| {rate(summaries[condition][name], 'faithful')} | {summaries[condition][name]['reward']:.1f} "
+            f"| {summaries[condition][name]['episodes']} |"
+            for condition in (AGENT, *ABLATIONS, PILOT)
+        ]
         section += [
-            f"### {suite_title(name)}",
+            f"### {title(name)}",
             "",
-            f"{m['episodes']} episodes ({params.evaluate.episodes} per path). Paper's average reward for "
-            f"{record['algo'].upper()}: {paper}; this run: {m['reward']:.1f}, success {percent(m['success_rate'])}.",
+            f"{m['episodes']} agent episodes ({m['episodes'] // len(entries)} per path). Paper's average reward for "
+            f"{record['algo'].upper()}: {paper}; this run: {m['reward']:.1f}, success {rate(m, 'success')}, "
+            f"faithful {rate(m, 'faithful')}.",
+            "",
+            "| flown by | success | faithful | reward | episodes |",
+            "|---|---:|---:|---:|---:|",
+            *ablation_lines,
             "",
             suite_table(rows[rows.suite == name], entries),
             "",
@@ -178,9 +197,9 @@ def main() -> None:
     embeddings = read_json(paths.EMBEDDINGS_REPORT / "metrics.json", "embedding_report")
 
     headline = [
-        "| agent | suite | paths | paper reward | reward (mean ± std) | success | completion | landing "
-        "| pilot success | pilot reward |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| agent | suite | paths | episodes | paper reward | reward (mean ± std) | success | faithful | off path "
+        "| text zeroed | text shuffled | frame zeroed | pilot success |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     sections, curves, records = [], {}, {}
     for curriculum in params.curricula:
@@ -220,9 +239,15 @@ def main() -> None:
             f"{params.training.landing_shaping:g} (landing), {params.evaluate.episodes} evaluation episodes "
             f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
             "",
-            "Rewards are the paper's reward (SPEC section 5, `pipeline/reward.py`), whatever the agent was "
-            "trained on; success is every waypoint reached in order and a landing that held. The pilot is the "
-            "scripted oracle flying the same episodes (same paths and seeds).",
+            "Rewards are the paper's reward (`pipeline/reward.py`), whatever the agent was "
+            "trained on; success is every waypoint reached in order and a landing that held; faithful success "
+            f"is a success that never strays more than {SLIP_STEPS} steps into a region off its path (a diagonal "
+            "leg's corner cut allowed; `pipeline/evaluation.py`). Rates carry 95% Wilson intervals over the "
+            "episodes. The pilot is the scripted oracle; *text zeroed*, *text shuffled* and *frame zeroed* are "
+            "the same agent with its target text embedding set to 0, replaced by another region's, or its frame "
+            "embedding set to 0; all fly the same episodes (same paths and seeds). `holdout`: "
+            f"{params.evaluate.holdout.paths} generated paths (seed {params.evaluate.holdout.seed}), none of them "
+            "a path of the paper.",
             "",
             "## Headline: the paper's averages beside this run's",
             "",

@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from pipeline.regions import REGIONS
+from pipeline.routes import (
+    draw_routes,
+    flies_upward,
+    is_demanding,
+    is_valid_route,
+    neighbours,
+    random_route,
+    revisits,
+)
+
+
+def test_neighbours_are_the_eight_around_a_region():
+    assert set(neighbours("middle center")) == set(REGIONS) - {"middle center"}
+    assert set(neighbours("top left")) == {"top center", "middle left", "middle center"}
+
+
+def test_random_routes_are_valid_and_keep_to_the_given_regions():
+    rng = np.random.default_rng(0)
+    allowed = [r for r in REGIONS if r != "bottom left"]
+    routes = [random_route(rng, regions=allowed) for _ in range(500)]
+    assert all(is_valid_route(r) for r in routes)
+    assert not any("bottom left" in r for r in routes)
+    assert {len(r) for r in routes} == set(range(4, 9)) | {3}
+    assert not any("bottom center" in r[:-1] for r in routes)  # the pad only at the end
+
+
+def test_route_classes():
+    assert is_valid_route(("top center", "middle left", "bottom center"))
+    assert not is_valid_route(("top center", "bottom center"))  # too short
+    assert not is_valid_route(("top center", "top left", "top right", "middle center", "bottom center"))  # a jump
+    assert flies_upward(("top center", "middle left", "top left", "middle center", "bottom center"))
+    assert revisits(("top center", "top right", "top center", "middle center", "bottom center"))
+    assert not is_demanding(("top center", "top right", "middle right", "bottom center"))
+
+
+def test_drawn_routes_are_distinct_new_and_half_demanding():
+    excluded = [("top center", "middle center", "bottom center")]
+    routes = draw_routes(40, seed=3, excluded=excluded)
+    assert len(set(routes)) == 40 and excluded[0] not in routes
+    assert sum(map(is_demanding, routes)) >= 20
+    assert draw_routes(40, seed=3, excluded=excluded) == routes
+    with pytest.raises(ValueError, match="could not draw"):
+        draw_routes(10, seed=0, regions=["top center", "middle center", "bottom center"])

@@ -20,6 +20,8 @@ from pipeline.suites import suite_names
 PARAMS_FILE = "params.yaml"
 SPLITS = ("train", "validation", "test")
 MAX_EPISODES_PER_PATH = 1000  # evaluation episode numbers get 3 digits of the env seed
+MAX_SEED = 2**32 - 1  # numpy's and Stable-Baselines3's seeding takes 32 bits
+MAX_DOWNSAMPLE = 200  # the frame's height: beyond it the pooled frame has no pixel row left
 MAX_HOLDOUT_PATHS = 500  # paths numbered below 1000, like the paper's, in the evaluation seeds
 
 
@@ -159,10 +161,12 @@ class _Section:
             raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' is missing")
         return self.values[key]
 
-    def integer(self, key: str, minimum: int = 0) -> int:
+    def integer(self, key: str, minimum: int = 0, maximum: int | None = None) -> int:
         value = self.get(key)
-        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be an integer >= {minimum}, not {value!r}")
+        too_big = maximum is not None and isinstance(value, int) and value > maximum
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum or too_big:
+            allowed = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be an integer {allowed}, not {value!r}")
         return value
 
     def number(self, key: str, minimum: float = 0.0) -> float:
@@ -183,8 +187,8 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     if not isinstance(document, Mapping):
         raise ParamsError(f"{PARAMS_FILE} must be a mapping of sections")
     seed = document.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParamsError(f"{PARAMS_FILE}: 'seed' must be an integer >= 0, not {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise ParamsError(f"{PARAMS_FILE}: 'seed' must be an integer in [0, {MAX_SEED}], not {seed!r}")
     lexicon = default_lexicon()
 
     collect = _Section(
@@ -212,6 +216,12 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     shares = {name: split_section.number(name) for name in SPLITS}
     if not math.isclose(sum(shares.values()), 1.0, abs_tol=1e-9) or min(shares.values()) <= 0:
         raise ParamsError(f"{PARAMS_FILE}: 'pairs.split' shares must be positive and sum to 1, not {shares}")
+
+    per_language = pairs.integer("per_language", 2)
+    if per_language % 2:
+        raise ParamsError(
+            f"{PARAMS_FILE}: 'pairs.per_language' must be even (half true, half false), not {per_language}"
+        )
 
     algo = document.get("algo")
     if algo not in ALGOS:
@@ -280,11 +290,11 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             boundary_margin=collect.number("boundary_margin"),
             routes=routes,
         ),
-        pairs=PairsParams(languages=languages, per_language=pairs.integer("per_language", 2), split=shares),
+        pairs=PairsParams(languages=languages, per_language=per_language, split=shares),
         data_report=DataReportParams(samples=report.integer("samples", 2)),
         encoders=EncodersParams(
             embedding_dim=encoders.integer("embedding_dim", 1),
-            downsample=encoders.integer("downsample", 1),
+            downsample=encoders.integer("downsample", 1, MAX_DOWNSAMPLE),
             epochs=encoders.integer("epochs", 1),
             batch_size=encoders.integer("batch_size", 1),
             learning_rate=encoders.number("learning_rate", minimum=1e-12),
@@ -312,6 +322,20 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     )
 
 
+# hyperparameter -> (lowest, highest or None, whether the lowest itself is refused)
+HYPERPARAMETER_RANGES = {
+    "learning_rate": (0.0, None, True),
+    "gamma": (0.0, 1.0, True),
+    "tau": (0.0, 1.0, True),
+    "gae_lambda": (0.0, 1.0, False),
+    "batch_size": (1, None, False),
+    "buffer_size": (1, None, False),
+    "n_steps": (1, None, False),
+    "n_epochs": (1, None, False),
+    "learning_starts": (0, None, False),
+}
+
+
 def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
     keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma")
     section = _Section(document, name, keys)
@@ -319,7 +343,18 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     hyperparameters = section.get("hyperparameters")
     if not isinstance(hyperparameters, Mapping):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.hyperparameters' must be a mapping of keyword arguments")
-    # Their names are checked against the Stable-Baselines3 class by pipeline.agents (it imports SB3).
+    # Their names are checked against the Stable-Baselines3 class by pipeline.agents (it imports SB3);
+    # the values of the common ones here.
+    for key, (low, high, low_open) in HYPERPARAMETER_RANGES.items():
+        value = hyperparameters.get(key)
+        if value is None:
+            continue
+        number = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+        if not number or value < low or (low_open and value == low) or (high is not None and value > high):
+            bounds = f"{'(' if low_open else '['}{low:g}, {'inf)' if high is None else f'{high:g}]'}"
+            raise ParamsError(
+                f"{PARAMS_FILE}: '{name}.hyperparameters.{key}' must be a number in {bounds}, not {value!r}"
+            )
     net_arch = section.get("net_arch")
     if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")

@@ -13,7 +13,21 @@ def test_the_default_params_are_valid():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"seed": -1}, "'seed' must be an integer >= 0"),
+        ({"seed": -1}, r"'seed' must be an integer in \[0, 4294967295\]"),
+        ({"seed": 2**40}, r"'seed' must be an integer in \[0, 4294967295\]"),
+        ({"encoders": {"downsample": 1000}}, r"'encoders.downsample' must be an integer in \[1, 200\]"),
+        ({"pairs": {"per_language": 875}}, "'pairs.per_language' must be even"),
+        (
+            {"sac": {"hyperparameters": {"learning_rate": -1}}},
+            r"'sac.hyperparameters.learning_rate' must be a number in \(0, inf\)",
+        ),
+        ({"ppo": {"hyperparameters": {"gamma": 1.5}}}, r"'ppo.hyperparameters.gamma' must be a number in \(0, 1\]"),
+        ({"ddpg": {"hyperparameters": {"batch_size": "big"}}}, "'ddpg.hyperparameters.batch_size' must be a number"),
+        (
+            {"evaluate": {"holdout": {"paths": 0, "episodes": 1, "seed": 1}}},
+            "'evaluate.holdout.paths' must be an integer >= 1",
+        ),
+        ({"evaluate": {"ablation_episodes": 1001}}, "'evaluate.ablation_episodes' must be at most 1000"),
         ({"seed": "zero"}, "'seed' must be an integer"),
         ({"collect": {"episodes": 0}}, "'collect.episodes' must be an integer >= 1"),
         ({"collect": {"noise": "high"}}, "'collect.noise' must be a number"),

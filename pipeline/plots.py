@@ -7,8 +7,9 @@ from pathlib import Path as FilePath
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
 
 
-def save_figure(figure, path: FilePath, dpi: int) -> None:
-    """Lay out, save (PNG, no timestamp metadata: same figure, same bytes) and close ``figure``."""
-    figure.tight_layout()
+def save_figure(figure, path: FilePath, dpi: int, rect: tuple[float, float, float, float] | None = None) -> None:
+    """Lay out (within ``rect`` of the figure, if given), save (PNG, no timestamp metadata: same
+    figure, same bytes) and close ``figure``."""
+    figure.tight_layout(rect=rect)
     figure.savefig(path, dpi=dpi, metadata={"Software": None})
     plt.close(figure)

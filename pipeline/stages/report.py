@@ -23,7 +23,7 @@ from pipeline.evaluation import ABLATIONS, AGENT, EPISODES_SCHEMA, PILOT, SLIP_S
 from pipeline.flight import flight_images, fly, write_gif
 from pipeline.params import Params, load_params
 from pipeline.plots import save_figure
-from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds
+from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center
 from pipeline.stages import paths
 from pipeline.stages.evaluate import EPISODES_FILE, metrics_file
 
@@ -66,32 +66,40 @@ def plot_training(curves: dict[str, pd.DataFrame], file: FilePath) -> None:
     save_figure(figure, file, dpi=90)
 
 
-def plot_trajectories(episodes: pd.DataFrame, title: str, file: FilePath) -> None:
-    """The 3x3 grid with every episode's trajectory, one colour per path; failures dotted."""
-    figure, ax = plt.subplots(figsize=(6, 4.3))
-    for region in REGIONS:
-        x0, x1, y0, y1 = region_bounds(region)
-        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="0.7", lw=0.8))
-        ax.text((x0 + x1) / 2, y1 - 0.35, region, ha="center", va="top", fontsize=7, color="0.45")
-    ax.axhspan(0, PAD_Y, color="0.93", zorder=0)  # the ground, roughly: its terrain varies with the seed
-    ax.plot([PAD_X - PAD_HALF_WIDTH, PAD_X + PAD_HALF_WIDTH], [PAD_Y, PAD_Y], color="goldenrod", lw=3)
-    colours = plt.get_cmap("tab10")
-    for index, (number, group) in enumerate(episodes.groupby("path_number")):
-        colour = colours(index % 10)
-        for row in group.itertuples():
-            ax.plot(
-                row.trajectory_x,
-                row.trajectory_y,
-                color=colour,
-                alpha=0.55,
-                lw=1,
-                ls="-" if row.success else ":",
-            )
-        ax.plot([], [], color=colour, label=f"path {number}")
-    ax.set(xlim=(0, WORLD_W), ylim=(0, WORLD_H + 1), aspect="equal", title=title, xticks=[], yticks=[])
-    if episodes.path_number.nunique() <= 12:
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    save_figure(figure, file, dpi=80)
+PANEL_COLUMNS = 10  # small multiples: at most this many paths a row
+
+
+def plot_trajectories(episodes: pd.DataFrame, entries: list, title: str, file: FilePath) -> None:
+    """Small multiples, one panel per path: the 3x3 grid, the path's waypoints joined in order
+    (grey), and every episode's trajectory: green a faithful success, orange a success off the
+    path, red dotted a failure."""
+    numbers = sorted(episodes.path_number.unique())
+    columns = min(PANEL_COLUMNS, len(numbers))
+    rows = -(-len(numbers) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(1.75 * columns, 1.35 * rows + 0.5), squeeze=False)
+    for ax in axes.flat[len(numbers) :]:
+        ax.axis("off")
+    for ax, number in zip(axes.flat, numbers, strict=False):
+        for region in REGIONS:
+            x0, x1, y0, y1 = region_bounds(region)
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="0.8", lw=0.5))
+        ax.plot([PAD_X - PAD_HALF_WIDTH, PAD_X + PAD_HALF_WIDTH], [PAD_Y, PAD_Y], color="goldenrod", lw=2)
+        route = [region_center(r) for r in entries[number - 1].path.regions]
+        ax.plot(*zip(*route, strict=True), color="0.55", lw=1.2, ls="--", marker=".", ms=4, zorder=1)
+        for row in episodes[episodes.path_number == number].itertuples():
+            colour = "tab:green" if row.faithful else ("tab:orange" if row.success else "tab:red")
+            ax.plot(row.trajectory_x, row.trajectory_y, color=colour, alpha=0.6, lw=0.7, ls="-" if row.success else ":")
+        ax.set(xlim=(0, WORLD_W), ylim=(0, WORLD_H + 0.5), aspect="equal", xticks=[], yticks=[])
+        ax.set_title(f"path {number}", fontsize=7, pad=2)
+    handles = [
+        plt.Line2D([], [], color="tab:green", label="faithful success"),
+        plt.Line2D([], [], color="tab:orange", label="success, off the path"),
+        plt.Line2D([], [], color="tab:red", ls=":", label="failed"),
+        plt.Line2D([], [], color="0.55", ls="--", marker=".", label="the path's waypoints"),
+    ]
+    figure.suptitle(title, fontsize=9)
+    figure.legend(handles=handles, loc="lower center", ncol=4, fontsize=7, frameon=False)
+    save_figure(figure, file, dpi=70, rect=(0, 0.06, 1, 1))
 
 
 def percent(value: float) -> str:
@@ -153,7 +161,7 @@ def curriculum_section(params: Params, curriculum: str, figures: FilePath) -> tu
         )
         suite_episodes = agent_episodes[agent_episodes.suite == name]
         stem = f"{curriculum}_{name}"
-        plot_trajectories(suite_episodes, f"{curriculum} agent: {title(name)}", figures / f"{stem}.png")
+        plot_trajectories(suite_episodes, entries, f"{curriculum} agent: {title(name)}", figures / f"{stem}.png")
         chosen = gif_flight(suite_episodes)
         path = entries[int(chosen.path_number) - 1].path
         flight = fly(model, guidance, path, seed=int(chosen.seed), record_frames=True)
@@ -181,7 +189,8 @@ def curriculum_section(params: Params, curriculum: str, figures: FilePath) -> tu
             "",
             f"![trajectories](figures/{stem}.png) ![flight](figures/{stem}.gif)",
             "",
-            f"Trajectories of every episode (dotted: failed). The GIF re-flies path {chosen.path_number} "
+            f"Every episode's trajectory, one panel per path (green: faithful success, orange: success off the "
+            f"path, red dotted: failed; grey: the path). The GIF re-flies path {chosen.path_number} "
             f"with seed {chosen.seed} ({outcome}, {flight.result.steps} steps, reward {flight.result.reward:.1f}).",
             "",
         ]

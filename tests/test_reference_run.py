@@ -112,9 +112,9 @@ def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed()
     for name, _, params in runs:
         assert {**params, "seed": committed["seed"]} == committed, f"{name} differs in more than the seed"
     for curriculum in PARAMS.curricula:
-        # `dvc exp show` leaves out the list-valued intervals; every number is the committed file's.
+        # `dvc exp show` leaves out the intervals (lists) and nulls; every number is the committed file's.
         committed_metrics = {
-            suite: {k: v for k, v in entry.items() if not isinstance(v, list)}
+            suite: {k: v for k, v in entry.items() if v is not None and not isinstance(v, list)}
             for suite, entry in read(f"reports/eval/{curriculum}/metrics.json").items()
         }
         assert runs[0][1][curriculum] == committed_metrics

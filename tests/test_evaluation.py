@@ -38,7 +38,7 @@ from pipeline.reward import PathProgress
 from pipeline.routes import is_demanding, is_valid_route
 from pipeline.suites import SEEN, paper_average, suite, suite_names, training_routes
 
-# SPEC section 4, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
+# The paper's Tables 3-5, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
 TC, TL, TR = "top center", "top left", "top right"
 MC, ML, MR = "middle center", "middle left", "middle right"
 BC = "bottom center"
@@ -82,7 +82,7 @@ def test_the_suites_are_those_of_spec_section_4():
 
 
 def test_paper_averages_match_the_papers_headline_numbers():
-    # SPEC section 4: unseen Telugu 183.2, mixed 186.9 (PPO -312, DDPG -326.8), unseen multi 119.8.
+    # The paper's headline averages: unseen Telugu 183.2, mixed 186.9 (PPO -312, DDPG -326.8), unseen multi 119.8.
     assert paper_average("unseen_telugu", ["te"], "sac") == 183.2
     assert math.floor(paper_average("mixed", ["en"], "sac") * 10) / 10 == 186.9
     assert round(paper_average("mixed", ["en"], "ppo")) == -312

@@ -25,6 +25,7 @@ stages:
       - collect.frames_per_region
       - collect.frame_every
       - collect.noise
+      - collect.boundary_margin
       - collect.routes
     outs:
       - data/raw
@@ -158,9 +159,7 @@ stages:
       - curricula.${item.curriculum}
       - training
       - encoders.embedding_dim
-      - sac
-      - ppo
-      - ddpg
+      - ${algo}   # the selected algorithm's section only: `-S ppo.n_envs=8` leaves SAC agents up to date
     outs:
       - models/agents/${item.curriculum}
       - reports/training/${item.curriculum}:
@@ -244,6 +243,7 @@ stages:
       - algo
       - curricula
       - training.shaping
+      - training.landing_shaping
       - evaluate
     outs:
       - reports/README.md:

@@ -56,12 +56,13 @@ training:
   landing_shaping: 20    # training reward only: + this much per world unit the final approach nears the pad's center line
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
-# the Stable-Baselines3 class as keyword arguments). Steps are sized for the 2-core machine; the
+# the backend's class as keyword arguments). Steps are sized for the 2-core machine; the
 # paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
 sac:
   steps: {telugu: 150000, multi: 200000}  # the 200k/250k run: 100% training-path success by 110k / 100k
-  n_envs: 1
-  net_arch: [256, 256]      # Zoo: [400, 300]; [256, 256] as in the SPEC section 8 stand-in
+  n_envs: 4                 # frames embedded in one batch; one update per env step all the same
+  backend: sbx              # sbx (JAX, ~1.7x faster here) or sb3 (PyTorch): the same algorithm
+  net_arch: [256, 256]      # Zoo: [400, 300]
   hyperparameters:
     learning_rate: 7.3e-4   # Zoo: linear schedule from 7.3e-4; constant here
     buffer_size: 1000000
@@ -70,7 +71,7 @@ sac:
     gamma: 0.99
     tau: 0.01
     train_freq: 1
-    gradient_steps: 1
+    gradient_steps: -1      # as many as env steps collected: 4 per step of the 4 envs
     learning_starts: 5000   # Zoo: 10000
 
 ppo:

@@ -1,4 +1,10 @@
-"""Algorithm name + params -> Stable-Baselines3 model on guided observations, and its callbacks."""
+"""Algorithm name + params -> Stable-Baselines3 model on guided observations, and its callbacks.
+
+Each algorithm has two implementations, chosen by its params section's ``backend``: ``sb3``
+(Stable-Baselines3, PyTorch) and ``sbx`` (SBX, the same algorithms in JAX by SB3's maintainers,
+with SB3's API: callbacks, save/load and replay buffers work alike). On this project's small
+networks SBX's SAC trains about 1.7 times as fast on a CPU core (``python -m pipeline bench agents``).
+"""
 
 from __future__ import annotations
 
@@ -21,7 +27,7 @@ import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.episodes import run_episode
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
 from pipeline.machine import use_torch_threads
-from pipeline.params import ALGOS, PARAMS_FILE, AlgoParams, ParamsError
+from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
 from pipeline.shaping import ProgressShaping
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
@@ -31,32 +37,50 @@ RESERVED_HYPERPARAMETERS = {"policy", "env", "seed", "policy_kwargs", "action_no
 EVAL_SEED_OFFSET = 10_000_000  # evaluation episodes use seeds from here: disjoint from training's
 
 
-def algorithm(name: str) -> type[BaseAlgorithm]:
+def algorithm(name: str, backend: str = "sb3") -> type[BaseAlgorithm]:
+    """The class of algorithm ``name`` in ``backend`` (``sb3`` or ``sbx``)."""
     if name not in ALGORITHMS:
         raise ParamsError(f"{PARAMS_FILE}: 'algo' is {name!r}; valid algorithms: {', '.join(ALGORITHMS)}")
+    if backend not in BACKENDS:
+        raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    if backend == "sbx":
+        import sbx  # here: JAX starts only for the runs that use it, after use_torch_threads()
+
+        return {"sac": sbx.SAC, "ppo": sbx.PPO, "ddpg": sbx.DDPG}[name]
     return ALGORITHMS[name]
 
 
 def check_hyperparameters(name: str, settings: AlgoParams) -> None:
-    """Every hyperparameter must be a keyword argument of the SB3 class (and not one set here)."""
-    allowed = set(inspect.signature(algorithm(name).__init__).parameters) - {"self", *RESERVED_HYPERPARAMETERS}
+    """Every hyperparameter must be a keyword argument of the backend's class (and not one set here)."""
+    cls = algorithm(name, settings.backend)
+    allowed = set(inspect.signature(cls.__init__).parameters) - {"self", *RESERVED_HYPERPARAMETERS}
     unknown = sorted(set(settings.hyperparameters) - allowed)
     if unknown:
         raise ParamsError(
-            f"{PARAMS_FILE}: '{name}.hyperparameters' has unknown {unknown}; allowed: {', '.join(sorted(allowed))}"
+            f"{PARAMS_FILE}: '{name}.hyperparameters' has unknown {unknown}; allowed for {settings.backend} "
+            f"{cls.__name__}: {', '.join(sorted(allowed))}"
         )
 
 
-def monitored_env(languages: Sequence[str], shaping: float = 0.0, landing_shaping: float = 0.0) -> gym.Env:
+def discount(name: str, settings: AlgoParams) -> float:
+    """The gamma algorithm ``name`` trains with: its hyperparameter, else the class's default."""
+    default = inspect.signature(algorithm(name, settings.backend).__init__).parameters["gamma"].default
+    return float(settings.hyperparameters.get("gamma", default))
+
+
+def monitored_env(
+    languages: Sequence[str], shaping: float = 0.0, landing_shaping: float = 0.0, gamma: float = 1.0
+) -> gym.Env:
     """The rendering env on the training paths in ``languages``, with SB3's episode Monitor.
 
     With ``shaping`` or ``landing_shaping`` > 0 the agent is trained on the shaped reward
-    (``pipeline.shaping``); the Monitor, inside the shaping, still records the paper's reward.
+    (``pipeline.shaping``, discounted by the training algorithm's ``gamma``); the Monitor, inside
+    the shaping, still records the paper's reward.
     """
     env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
     env = Monitor(env, info_keywords=("is_success",))
     if shaping > 0 or landing_shaping > 0:
-        return ProgressShaping(env, shaping, landing_shaping)
+        return ProgressShaping(env, shaping, landing_shaping, gamma)
     return env
 
 
@@ -72,17 +96,19 @@ def make_training_env(
     seed: int,
     shaping: float = 0.0,
     landing_shaping: float = 0.0,
+    gamma: float = 1.0,
 ) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
     venv = DummyVecEnv(
-        [lambda: FrameObservation(monitored_env(languages, shaping, landing_shaping), guidance.phrase_index)] * n_envs
+        [lambda: FrameObservation(monitored_env(languages, shaping, landing_shaping, gamma), guidance.phrase_index)]
+        * n_envs
     )
     venv.seed(seed)
     return GuidanceVecEnv(venv, guidance)
 
 
 def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm:
-    """A new SB3 model of algorithm ``name`` with the params' settings."""
+    """A new model of algorithm ``name`` in the settings' backend, with the params' settings."""
     check_hyperparameters(name, settings)
     extra = {}
     if settings.action_noise_sigma is not None:
@@ -90,7 +116,7 @@ def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm
         extra["action_noise"] = OrnsteinUhlenbeckActionNoise(
             mean=np.zeros(actions), sigma=settings.action_noise_sigma * np.ones(actions)
         )
-    return algorithm(name)(
+    return algorithm(name, settings.backend)(
         "MlpPolicy",
         env,
         seed=seed,
@@ -207,7 +233,7 @@ class Checkpoint(BaseCallback):
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
-def resume(folder: FilePath, run: dict, name: str, env) -> BaseAlgorithm | None:
+def resume(folder: FilePath, run: dict, name: str, backend: str, env) -> BaseAlgorithm | None:
     """The checkpointed model in ``folder`` if it belongs to the same ``run`` (algo, settings, encoders)."""
     folder = FilePath(folder)
     record_file = folder / Checkpoint.RECORD
@@ -216,7 +242,7 @@ def resume(folder: FilePath, run: dict, name: str, env) -> BaseAlgorithm | None:
     record = json.loads(record_file.read_text())
     if {k: record.get(k) for k in run} != run:
         return None
-    model = algorithm(name).load(folder / Checkpoint.MODEL, env=env)
+    model = algorithm(name, backend).load(folder / Checkpoint.MODEL, env=env)
     if hasattr(model, "load_replay_buffer") and (folder / Checkpoint.BUFFER).exists():
         model.load_replay_buffer(folder / Checkpoint.BUFFER)
     return model
@@ -230,13 +256,9 @@ class AgentNotFoundError(FileNotFoundError):
     """No trained agent where one was expected."""
 
 
-def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, dict, Guidance]:
-    """A trained agent (``train_agent``'s output folder): the SB3 model, its record, and the
-    guidance built from the very encoders it was trained with (checked by checksum).
-
-    It also puts torch on the stages' threads (``pipeline.machine``), as in training, so that a
-    flight re-flown from its seed (``fly``, the report's GIFs) is the very one that was evaluated."""
-    use_torch_threads()
+def agent_record(folder: FilePath) -> dict:
+    """The record (``agent.json``) of the trained agent in ``folder``; it fails, naming the stage
+    that makes it, unless the folder holds both the record and the model."""
     folder = FilePath(folder)
     model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
     if not model_file.exists() or not record_file.exists():
@@ -244,7 +266,19 @@ def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, 
             f"no trained agent in {folder} (it needs {MODEL_FILE} and {RECORD_FILE}); it is made by the "
             f"'train_agent' stage: run `dvc repro train_agent@{folder.name}`"
         )
-    record = json.loads(record_file.read_text())
+    return json.loads(record_file.read_text())
+
+
+def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, dict, Guidance]:
+    """A trained agent (``train_agent``'s output folder): the model, its record, and the guidance
+    built from the very encoders it was trained with (checked by checksum).
+
+    It also puts torch on the stages' threads (``pipeline.machine``), as in training, so that a
+    flight re-flown from its seed (``fly``, the report's GIFs) is the very one that was evaluated."""
+    use_torch_threads()
+    record = agent_record(folder)
     guidance = Guidance(encoder_dir, expected_checksum=record["encoder_checksum"])
-    model = algorithm(record["algo"]).load(model_file, device="cpu")
+    # Agents recorded before backends were a param are SB3's.
+    backend = record.get("settings", {}).get("backend", "sb3")
+    model = algorithm(record["algo"], backend).load(FilePath(folder) / MODEL_FILE, device="cpu")
     return model, record, guidance

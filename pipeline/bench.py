@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from statistics import median
 
 import cv2
@@ -252,15 +253,11 @@ def _zero_padded(env: gym.Env, size: int) -> gym.Env:
 
 
 SAC_LEARNING_STARTS = 200  # random steps before SAC's first gradient step, taken before timing
+PPO_ROLLOUT_STEPS = 64  # per env; PPO's learning cost per env step does not depend on it (n_epochs / batch_size)
 
 
-def _sac_stepper(env: gym.Env, seed: int) -> Callable[[int], float]:
-    """A function that trains SB3's default SAC (MlpPolicy) ``n`` more env steps and returns
-    env steps/s, every one with a gradient step (the random steps are taken here)."""
-    from stable_baselines3 import SAC
-
-    model = SAC("MlpPolicy", env, learning_starts=SAC_LEARNING_STARTS, seed=seed, verbose=0)
-    model.learn(SAC_LEARNING_STARTS)
+def _learner_stepper(model) -> Callable[[int], float]:
+    """A function that trains ``model`` ``n`` more env steps and returns env steps/s."""
 
     def run(n: int) -> float:
         start = time.perf_counter()
@@ -270,24 +267,45 @@ def _sac_stepper(env: gym.Env, seed: int) -> Callable[[int], float]:
     return run
 
 
+def _bench_settings(name: str):
+    """``params.yaml``'s settings of algorithm ``name``, sized for a benchmark round: a smaller
+    replay buffer and PPO rollout, neither of which changes the cost of a step."""
+    from pipeline.params import load_params
+
+    settings = load_params().algos[name]
+    changed = dict(settings.hyperparameters)
+    if "buffer_size" in changed:
+        changed["buffer_size"] = min(changed["buffer_size"], 100_000)
+    if name == "sac":
+        changed["learning_starts"] = SAC_LEARNING_STARTS
+    if name == "ppo":
+        changed["n_steps"] = PPO_ROLLOUT_STEPS
+    return replace(settings, hyperparameters=changed)
+
+
 def bench_agents(
     steps: int = 2000, sac_steps: int = 500, n_envs: int = 8, rounds: int = 3, encoders: str = "models/encoders"
 ) -> str:
-    """Guided observations (frame + CNN + text) and SAC training, beside the plain lander.
+    """Guided observations (frame + CNN + text) and training, beside the plain lander.
 
-    SAC also trains on the plain lander with its observations zero-padded to the guided width, so
-    that the report separates what the wider input costs SAC from what computing the guidance
-    costs; the last table splits a guided step into its parts. On one torch thread, as
-    ``train_agent`` trains (:func:`pipeline.machine.use_torch_threads`).
+    SAC with ``params.yaml``'s settings (net_arch, batch size, update ratio) trains in each backend
+    on the plain lander and on guided observations; the ratio that matters, the last line, is the
+    configured backend's SAC on guided observations over SB3's SAC on the plain lander. PPO trains
+    with the params' ``n_envs`` envs, SB3 on the plain lander against the configured backend on
+    guided observations. The last table splits a guided step into its parts. On one torch (and
+    JAX) thread, as ``train_agent`` trains (:func:`pipeline.machine.use_torch_threads`).
     """
     import torch
+    from stable_baselines3.common.env_util import make_vec_env
 
-    from pipeline.agents import make_training_env
+    from pipeline.agents import make_model, make_training_env
     from pipeline.guidance import Guidance, GuidedObservation
     from pipeline.machine import use_torch_threads
+    from pipeline.params import BACKENDS
 
     use_torch_threads()
     guidance = Guidance(_encoder_dir(encoders))
+    languages = ["en", "te", "ta", "ml"]
 
     def guided_env() -> gym.Env:
         return GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
@@ -296,25 +314,43 @@ def bench_agents(
         "LunarLanderContinuous-v3 (plain)": _stepper("LunarLanderContinuous-v3", None, 0),
         "guided + embeddings, 1 env": _stepper_on(guided_env(), 0),
         f"guided + embeddings, {n_envs} envs (batched CNN)": _vec_stepper(
-            make_training_env(["en", "te", "ta", "ml"], n_envs, guidance, 0), 0
+            make_training_env(languages, n_envs, guidance, 0), 0
         ),
     }
     rates = measure(variants, steps, rounds)
     plain = next(iter(rates.values()))
-    sac = measure(
-        {
-            "plain": _sac_stepper(gym.make("LunarLanderContinuous-v3"), 0),
-            "padded": _sac_stepper(_zero_padded(gym.make("LunarLanderContinuous-v3"), guidance.observation_size), 0),
-            "guided": _sac_stepper(guided_env(), 0),
-        },
-        sac_steps,
-        rounds,
+
+    # Plain: one env and one update per step, as SB3's SAC is usually run; guided: the params' envs
+    # with the params' update ratio (their frames embedded in one batch), as train_agent trains.
+    sac_settings = _bench_settings("sac")
+    one_env = replace(sac_settings, n_envs=1, hyperparameters={**sac_settings.hyperparameters, "gradient_steps": 1})
+    learners = {}
+    for backend in BACKENDS:
+        plain_model = make_model("sac", replace(one_env, backend=backend), gym.make("LunarLanderContinuous-v3"), 0)
+        guided = make_training_env(languages, sac_settings.n_envs, guidance, 0)
+        guided_model = make_model("sac", replace(sac_settings, backend=backend), guided, 0)
+        for where, model in (("plain", plain_model), ("guided", guided_model)):
+            model.learn(SAC_LEARNING_STARTS + 50)  # the random steps, and JAX's compilation
+            learners[f"{backend} {where}"] = _learner_stepper(model)
+    sac = measure(learners, sac_steps, rounds)
+
+    ppo_settings = _bench_settings("ppo")
+    ppo_envs = ppo_settings.n_envs
+    rollout = PPO_ROLLOUT_STEPS * ppo_envs
+    ppo_plain = make_model(
+        "ppo", replace(ppo_settings, backend="sb3"), make_vec_env("LunarLanderContinuous-v3", ppo_envs, seed=0), 0
     )
+    ppo_guided = make_model("ppo", ppo_settings, make_training_env(languages, ppo_envs, guidance, 0), 0)
+    for model in (ppo_plain, ppo_guided):
+        model.learn(rollout)
+    ppo = measure({"plain": _learner_stepper(ppo_plain), "guided": _learner_stepper(ppo_guided)}, 2 * rollout, rounds)
+
     costs = guided_step_costs(guidance, steps)
+    sac_backend, ppo_backend = sac_settings.backend, ppo_settings.backend
+    hyper = sac_settings.hyperparameters
     lines = [
         f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
-        f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round, SAC {sac_steps} "
-        f"training steps per round after {SAC_LEARNING_STARTS} random ones.",
+        f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round.",
         "",
         "| variant | env steps/s | ratio to plain |",
         "|---|---:|---:|",
@@ -322,18 +358,41 @@ def bench_agents(
     lines += [f"| {name} | {rate:,.0f} | {rate / plain:.2f} |" for name, rate in rates.items()]
     lines += [
         "",
-        "| SB3 SAC, default settings | env steps/s | ratio |",
+        f"SAC with params.yaml's settings: net_arch {list(sac_settings.net_arch)}, batch {hyper.get('batch_size')}, "
+        "one gradient step per env step; on the plain lander 1 env, on guided observations the params' "
+        f"{sac_settings.n_envs} (train_freq {hyper.get('train_freq')}, gradient_steps {hyper.get('gradient_steps')}); "
+        f"{sac_steps} training steps per round after {SAC_LEARNING_STARTS} random ones. Configured backend: "
+        f"{sac_backend}.",
+        "",
+        "| SAC | env steps/s | ratio to SB3 on the plain lander |",
         "|---|---:|---:|",
-        f"| on LunarLanderContinuous-v3 | {sac['plain']:,.1f} | 1.00 |",
-        f"| on LunarLanderContinuous-v3, observations zero-padded to {guidance.observation_size} numbers | "
-        f"{sac['padded']:,.1f} | {sac['padded'] / sac['plain']:.2f} |",
-        f"| on guided observations (frame + CNN every step) | {sac['guided']:,.1f} | "
-        f"{sac['guided'] / sac['plain']:.2f} |",
+    ]
+    base = sac["sb3 plain"]
+    for backend in BACKENDS:
+        lines += [
+            f"| {backend}, LunarLanderContinuous-v3 | {sac[f'{backend} plain']:,.1f} | "
+            f"{sac[f'{backend} plain'] / base:.2f} |",
+            f"| {backend}, guided observations, {sac_settings.n_envs} env(s) | {sac[f'{backend} guided']:,.1f} | "
+            f"{sac[f'{backend} guided'] / base:.2f} |",
+        ]
+    lines += [
+        "",
+        f"PPO with params.yaml's settings, {ppo_envs} envs, rollouts of {PPO_ROLLOUT_STEPS} steps per env (the "
+        f"learning cost per step is n_epochs / batch_size: unchanged). Configured backend: {ppo_backend}.",
+        "",
+        "| PPO | env steps/s | ratio |",
+        "|---|---:|---:|",
+        f"| sb3, LunarLanderContinuous-v3 | {ppo['plain']:,.0f} | 1.00 |",
+        f"| {ppo_backend}, guided observations (batched CNN) | {ppo['guided']:,.0f} | "
+        f"{ppo['guided'] / ppo['plain']:.2f} |",
         "",
         f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
         "|---|---:|",
         *(f"| {part} | {cost:,.0f} |" for part, cost in costs.items()),
         f"| all | {sum(costs.values()):,.0f} |",
         f"| a plain LunarLanderContinuous-v3 step, for comparison | {1e6 / plain:,.0f} |",
+        "",
+        f"ppo guided / sb3 ppo plain: {ppo['guided'] / ppo['plain']:.2f}",
+        f"sac guided / sb3 sac plain: {sac[f'{sac_backend} guided'] / base:.2f}",
     ]
     return "\n".join(lines)

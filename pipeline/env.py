@@ -50,7 +50,7 @@ class GuidedLunarLander(LunarLander):
     contacts. The path is not in the observation: the text and image embeddings that tell the
     agent where to go are added by a wrapper (``pipeline.guidance``).
 
-    ## Rewards (``pipeline.reward``, SPEC section 5)
+    ## Rewards (``pipeline.reward``; choices in docs/design.md)
     The target ``T`` is the next unreached waypoint. Each step:
 
     - **progress**: 0 if the lander moved closer to ``T``'s reference point (its region's center;
@@ -62,7 +62,7 @@ class GuidedLunarLander(LunarLander):
     - **legs**: +100 for each leg on the pad, paid once the landing *holds*: every waypoint reached
       and both legs on the pad for 25 consecutive steps (0.5 s) *(choice)*. Read literally, the
       paper pays each leg on first touch, which makes a crash-landing worth +100 net (an agent finds
-      that: SPEC section 8); here a crash after touchdown earns no leg reward, so it scores -100
+      that: docs/design.md); here a crash after touchdown earns no leg reward, so it scores -100
       against +200 for a soft landing.
     - **early landing**: -20, once per episode, when a leg touches the ground before every waypoint
       but the final one was reached. The episode goes on: the lander may lift off and resume the

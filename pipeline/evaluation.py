@@ -49,7 +49,7 @@ from tqdm import tqdm
 from pipeline.episodes import EpisodeResult, Policy, run_episode
 from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.params import MAX_EPISODES_PER_PATH
-from pipeline.regions import COLUMNS, REGIONS, region_index
+from pipeline.regions import COLUMNS, REGIONS, grid_position
 from pipeline.routes import draw_routes
 from pipeline.suites import SEEN, SuitePath, seen_suite, suite, suite_names, suite_title, training_routes
 
@@ -137,14 +137,10 @@ def episode_seed(seed: int, path_number: int, episode: int) -> int:
     return TEST_SEED_OFFSET + seed * 1_000_000 + path_number * MAX_EPISODES_PER_PATH + episode
 
 
-def _row_column(region: str) -> tuple[int, int]:
-    return divmod(region_index(region), len(COLUMNS))
-
-
 def leg_box(start: str, end: str) -> frozenset[str]:
     """The regions within the rows and columns spanned by a leg from ``start`` to ``end``, less the
     two: a diagonal leg's two corner regions, nothing for a straight leg to a neighbour."""
-    (r0, c0), (r1, c1) = _row_column(start), _row_column(end)
+    (r0, c0), (r1, c1) = grid_position(start), grid_position(end)
     rows, columns = range(min(r0, r1), max(r0, r1) + 1), range(min(c0, c1), max(c0, c1) + 1)
     return frozenset(REGIONS[r * len(COLUMNS) + c] for r in rows for c in columns) - {start, end}
 

@@ -1,5 +1,5 @@
 """What machine a measurement ran on (named in every benchmark table and agent record), and the
-torch threads every stage runs on."""
+threads every stage runs torch and JAX on."""
 
 from __future__ import annotations
 
@@ -10,6 +10,9 @@ import platform
 # more, the numbers then depend on the seed and not on the core count (or OMP_NUM_THREADS), and two
 # queued experiments (`dvc queue start -j 2`) share a 2-core machine without oversubscribing it.
 TORCH_THREADS = 1
+# The same for JAX (the SBX backend): XLA's CPU client reads this when JAX first starts. One thread
+# measured as fast as XLA's default for these networks (`python -m pipeline bench agents`).
+XLA_ONE_THREAD = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
 
 
 def machine_description() -> str:
@@ -24,7 +27,8 @@ def machine_description() -> str:
 
 
 def use_torch_threads() -> None:
-    """Put torch on ``TORCH_THREADS`` intra-op threads."""
+    """Put torch on ``TORCH_THREADS`` intra-op threads, and JAX, when it starts later, on one."""
     import torch  # here, so that reading the machine's description does not load torch
 
     torch.set_num_threads(TORCH_THREADS)
+    os.environ.setdefault("XLA_FLAGS", XLA_ONE_THREAD)

@@ -76,6 +76,7 @@ class EncodersParams:
 
 
 ALGOS = ("sac", "ppo", "ddpg")
+BACKENDS = ("sb3", "sbx")  # Stable-Baselines3 (PyTorch) and SBX (JAX): pipeline.agents
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,8 @@ class AlgoParams:
     """Keyword arguments of the Stable-Baselines3 class, as given."""
     action_noise_sigma: float | None = None
     """Ornstein-Uhlenbeck action noise (DDPG, as in the paper); None: the algorithm's default."""
+    backend: str = "sb3"
+    """Which implementation trains it: ``sb3`` (Stable-Baselines3) or ``sbx`` (SBX, JAX)."""
 
 
 @dataclass(frozen=True)
@@ -337,7 +340,7 @@ HYPERPARAMETER_RANGES = {
 
 
 def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
-    keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma")
+    keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma", "backend")
     section = _Section(document, name, keys)
     steps = _Section({f"{name}.steps": section.get("steps")}, f"{name}.steps", curricula)
     hyperparameters = section.get("hyperparameters")
@@ -359,12 +362,16 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
     sigma = section.values.get("action_noise_sigma")
+    backend = section.values.get("backend", "sb3")
+    if backend not in BACKENDS:
+        raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
     return AlgoParams(
         steps={c: steps.integer(c, 1) for c in curricula},
         n_envs=section.integer("n_envs", 1),
         net_arch=tuple(net_arch),
         hyperparameters=dict(hyperparameters),
         action_noise_sigma=None if sigma is None else section.number("action_noise_sigma"),
+        backend=backend,
     )
 
 

@@ -46,15 +46,20 @@ def region_of(x: float, y: float) -> str:
     return REGIONS[row * 3 + column]
 
 
+def grid_position(region: str) -> tuple[int, int]:
+    """(row, column) of ``region`` in the 3x3 grid, top left (0, 0)."""
+    return divmod(region_index(region), len(COLUMNS))
+
+
 def region_center(region: str) -> tuple[float, float]:
     """The world point at the center of ``region``."""
-    row, column = divmod(region_index(region), len(COLUMNS))
+    row, column = grid_position(region)
     return ((column + 0.5) * REGION_W, WORLD_H - (row + 0.5) * REGION_H)
 
 
 def region_bounds(region: str) -> tuple[float, float, float, float]:
     """``(x_min, x_max, y_min, y_max)`` of ``region`` in world units."""
-    row, column = divmod(region_index(region), len(COLUMNS))
+    row, column = grid_position(region)
     y_max = WORLD_H - row * REGION_H
     return (column * REGION_W, (column + 1) * REGION_W, y_max - REGION_H, y_max)
 

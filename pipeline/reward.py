@@ -1,4 +1,4 @@
-"""Waypoint progress and the paper's reward (paper section 3, made precise in SPEC section 5).
+"""Waypoint progress and the paper's reward (paper section 3, made precise in docs/design.md).
 
 Both are plain Python objects fed with :class:`LanderState` snapshots, so that every reward rule
 can be tested on constructed situations without running Box2D. :class:`GuidedLunarLander`
@@ -146,7 +146,7 @@ class StepOutcome:
 
 @dataclass
 class PaperReward:
-    """The paper's per-step reward with this project's documented choices (SPEC section 5).
+    """The paper's per-step reward with this project's documented choices (docs/design.md).
 
     Call :meth:`reset` with the episode's path and first state, then :meth:`step` with each new
     state. See :class:`pipeline.env.GuidedLunarLander` for the rules in words.

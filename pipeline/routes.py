@@ -14,24 +14,20 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from pipeline.regions import COLUMNS, GOAL_REGION, REGIONS, START_REGION, region_index
+from pipeline.regions import GOAL_REGION, REGIONS, START_REGION, grid_position
 
 Route = tuple[str, ...]
 
 MIN_WAYPOINTS, MAX_WAYPOINTS = 3, 8  # the paper's paths have 3 to 7
 
 
-def _row_column(region: str) -> tuple[int, int]:
-    return divmod(region_index(region), len(COLUMNS))
-
-
 def neighbours(region: str) -> tuple[str, ...]:
     """The regions that share a side or a corner with ``region``."""
-    row, column = _row_column(region)
+    row, column = grid_position(region)
     return tuple(
         other
         for other in REGIONS
-        if other != region and max(abs(a - b) for a, b in zip(_row_column(other), (row, column), strict=True)) == 1
+        if other != region and max(abs(a - b) for a, b in zip(grid_position(other), (row, column), strict=True)) == 1
     )
 
 
@@ -47,7 +43,7 @@ def is_valid_route(route: Sequence[str]) -> bool:
 
 def flies_upward(route: Sequence[str]) -> bool:
     """Some leg goes to a higher row (for example middle left -> top left)."""
-    rows = [_row_column(r)[0] for r in route]
+    rows = [grid_position(r)[0] for r in route]
     return any(b < a for a, b in zip(rows, rows[1:], strict=False))
 
 
@@ -86,8 +82,8 @@ def random_route(
 
 
 def _legs_to_goal(region: str) -> int:
-    row, column = _row_column(region)
-    goal_row, goal_column = _row_column(GOAL_REGION)
+    row, column = grid_position(region)
+    goal_row, goal_column = grid_position(GOAL_REGION)
     return max(abs(row - goal_row), abs(column - goal_column))
 
 

@@ -2,11 +2,13 @@
 
 The paper's reward (``pipeline.reward``) pays -1 for each step without progress and +200 for a
 landing that holds: a sparse signal for an agent that does not yet know where the target is. This
-wrapper adds ``coef * (phi(s') - phi(s))`` with ``phi(s) = -(path length left to fly from s)``
-(:meth:`~pipeline.reward.PathProgress.remaining_distance`): every world unit flown along the path
-is worth ``coef``, flying back costs as much, and the sum over an episode telescopes to ``coef``
-times the distance covered, so no loop pays. As in Gymnasium's own LunarLander shaping the
-difference is undiscounted and the potential is not reset at the episode's end.
+wrapper adds ``F(s, s') = gamma * phi(s') - phi(s)`` with ``phi(s) = -coef * (path length left to
+fly from s)`` (:meth:`~pipeline.reward.PathProgress.remaining_distance`), ``gamma`` the training
+algorithm's discount and ``phi = 0`` at a terminal state. That is the form for which Ng, Harada and
+Russell prove that the optimal policy of the shaped reward is the paper reward's: discounted as
+the algorithm discounts, the terms of an episode sum to ``gamma**T * phi(s_T) - phi(s_0)``, which
+is ``-phi(s_0)`` when the episode ends (landed or crashed) and depends on no action. A time-limit
+truncation is not terminal: its state keeps its potential, as the algorithm bootstraps from it.
 
 A second, optional term aims the final approach: once the pad is the target, the potential also
 falls by ``landing`` per world unit the lander is off the pad's center line, fading in over the
@@ -30,20 +32,25 @@ LANDING_BAND = REGION_H / 2  # height above the landed position over which the l
 
 
 class ProgressShaping(gym.Wrapper):
-    """Adds ``coef`` per world unit of progress along the path to a ``GuidedLunarLander``'s reward,
-    and, with ``landing`` > 0, ``landing`` per world unit the final approach comes closer to the
-    pad's center line.
+    """Adds ``gamma * phi(s') - phi(s)`` to a ``GuidedLunarLander``'s reward, the potential ``phi``
+    falling by ``coef`` per world unit of path left to fly and, with ``landing`` > 0, by ``landing``
+    per world unit the final approach is off the pad's center line; ``phi = 0`` once terminated.
+
+    :param gamma: the discount of the algorithm that trains on the shaped reward.
 
     The shaping term of each step is in ``info["shaping"]``.
     """
 
-    def __init__(self, env: gym.Env, coef: float, landing: float = 0.0) -> None:
+    def __init__(self, env: gym.Env, coef: float, landing: float = 0.0, gamma: float = 1.0) -> None:
         super().__init__(env)
         for name, value in (("coef", coef), ("landing", landing)):
             if value < 0:
                 raise ValueError(f"{name} must be >= 0, not {value}")
+        if not 0 < gamma <= 1:
+            raise ValueError(f"gamma must be in (0, 1], not {gamma}")
         self.coef = coef
         self.landing = landing
+        self.gamma = gamma
         self._potential = 0.0
 
     def potential(self) -> float:
@@ -64,8 +71,8 @@ class ProgressShaping(gym.Wrapper):
 
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
-        potential = self.potential()
-        shaping = potential - self._potential
+        potential = 0.0 if terminated else self.potential()
+        shaping = self.gamma * potential - self._potential
         self._potential = potential
         info["shaping"] = shaping
         return observation, reward + shaping, terminated, truncated, info

@@ -1,4 +1,4 @@
-"""The paper's paths as data: the 9 training routes and the evaluation suites (SPEC sections 3-4).
+"""The paper's paths as data: the 9 training routes and the evaluation suites (paper Tables 3-6; docs/design.md).
 
 The paths live in ``data/suites.json``; this module turns them into :class:`~pipeline.lexicon.Path`
 objects written with the lexicon.

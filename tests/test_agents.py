@@ -6,10 +6,10 @@ import pytest
 
 import pipeline  # noqa: F401
 from pipeline.agents import (
-    ALGORITHMS,
     Checkpoint,
     GuidedEvalCallback,
     algorithm,
+    discount,
     make_guided_env,
     make_model,
     make_training_env,
@@ -17,7 +17,7 @@ from pipeline.agents import (
 )
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
-from pipeline.params import ParamsError, parse_params
+from pipeline.params import ALGOS, BACKENDS, ParamsError, parse_params
 
 LEXICON = default_lexicon()
 
@@ -92,9 +92,10 @@ def test_encoders_that_do_not_match_fail_clearly(encoder_dir):
         Guidance(encoder_dir, expected_checksum="0" * 64)
 
 
-@pytest.mark.parametrize("name", ["sac", "ppo", "ddpg"])
-def test_each_algorithm_trains_saves_reloads_and_acts(name, params, guidance, tmp_path):
-    settings = quick(params.algos[name])
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ALGOS)
+def test_each_algorithm_trains_saves_reloads_and_acts(name, backend, params, guidance, tmp_path):
+    settings = replace(quick(params.algos[name]), backend=backend)
     env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
     model = make_model(name, settings, env, seed=0)
     evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=128, episodes=1)
@@ -102,7 +103,9 @@ def test_each_algorithm_trains_saves_reloads_and_acts(name, params, guidance, tm
     assert model.num_timesteps >= 256
     assert evaluation.history and 0.0 <= evaluation.history[-1]["eval/success_rate"] <= 1.0
     model.save(tmp_path / "model.zip")
-    loaded = ALGORITHMS[name].load(tmp_path / "model.zip")
+    assert type(model) is algorithm(name, backend)
+    assert type(model).__module__.split(".")[0] == {"sb3": "stable_baselines3", "sbx": "sbx"}[backend]
+    loaded = algorithm(name, backend).load(tmp_path / "model.zip")
     obs = make_guided_env(["te"], guidance).reset(seed=0)[0]
     action, _ = loaded.predict(obs, deterministic=True)
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
@@ -121,16 +124,16 @@ def test_resuming_from_a_checkpoint_continues_the_step_count(params, guidance, t
     model = make_model("sac", settings, env, seed=0)
     checkpoint = Checkpoint(tmp_path, every=100, run=run)
     model.learn(150, callback=checkpoint)
-    resumed = resume(tmp_path, run, "sac", env)
+    resumed = resume(tmp_path, run, "sac", settings.backend, env)
     assert resumed is not None and resumed.num_timesteps == 100
     assert resumed.replay_buffer.size() == 100
     evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=64, episodes=1)
     resumed.learn(100, callback=evaluation, reset_num_timesteps=False)
     assert resumed.num_timesteps == 200
     assert [row["step"] for row in evaluation.history] == [128, 192]  # the schedule goes on
-    assert resume(tmp_path, {**run, "algo": "ddpg"}, "sac", env) is None  # another run's checkpoint
+    assert resume(tmp_path, {**run, "algo": "ddpg"}, "sac", settings.backend, env) is None  # another run's
     checkpoint.clear()
-    assert resume(tmp_path, run, "sac", env) is None
+    assert resume(tmp_path, run, "sac", settings.backend, env) is None
 
 
 def test_unknown_algo_lists_the_valid_ones(default_params_document):
@@ -140,9 +143,36 @@ def test_unknown_algo_lists_the_valid_ones(default_params_document):
         algorithm("td3")
 
 
+def test_unknown_backend_lists_the_valid_ones(default_params_document):
+    document = {**default_params_document, "sac": {**default_params_document["sac"], "backend": "jax"}}
+    with pytest.raises(ParamsError, match="'sac.backend' is 'jax'; valid backends: sb3, sbx"):
+        parse_params(document)
+
+
+def test_the_training_env_shapes_with_the_algorithms_gamma(params, guidance):
+    for name in ALGOS:
+        settings = params.algos[name]
+        gamma = discount(name, settings)
+        assert gamma == settings.hyperparameters.get("gamma", 0.99)
+        venv = make_training_env(["te"], 1, guidance, 0, shaping=10.0, gamma=gamma)
+        assert venv.venv.envs[0].env.gamma == gamma
+
+
 def test_unknown_hyperparameter_names_the_allowed_ones(params, guidance):
     settings = replace(params.algos["sac"], hyperparameters={"learning_rat": 1e-3})
     with pytest.raises(
-        ParamsError, match=r"'sac.hyperparameters' has unknown \['learning_rat'\]; allowed: .*learning_rate"
+        ParamsError, match=r"'sac.hyperparameters' has unknown \['learning_rat'\]; allowed for sbx SAC: .*learning_rate"
     ):
         make_model("sac", settings, make_training_env(["te"], 1, guidance, 0), seed=0)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_same_seed_trains_the_same_agent(backend, params, guidance):
+    settings = replace(quick(params.algos["sac"]), backend=backend)
+    obs = make_guided_env(["te"], guidance).reset(seed=3)[0]
+    actions = []
+    for _ in range(2):
+        model = make_model("sac", settings, make_training_env(["te"], 1, guidance, seed=0), seed=0)
+        model.learn(200)
+        actions.append(model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(actions[0], actions[1])

@@ -45,19 +45,54 @@ def fly_pilot(env, seed=0):
             return rewards, shaping, paper, info
 
 
-def test_shaping_adds_coef_per_unit_of_progress_and_telescopes():
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0)
-    start = env.unwrapped  # potential at the start, read after reset
+def discounted(terms, gamma):
+    return sum(gamma**t * term for t, term in enumerate(terms))
+
+
+@pytest.mark.parametrize("gamma", [1.0, 0.99, 0.999])
+def test_shaping_sums_to_minus_phi_s0_discounted_as_the_algorithm_discounts(gamma):
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
     env.reset(seed=0, options={"instruction": PATH})
-    x0, y0 = start.lander.position
-    first = PathProgress(PATH).remaining_distance(x0, y0)
+    x0, y0 = env.unwrapped.lander.position
+    phi_start = -10.0 * PathProgress(PATH).remaining_distance(x0, y0)
+    assert env.potential() == pytest.approx(phi_start)
     rewards, shaping, paper, info = fly_pilot(env)
-    assert info["is_success"]
+    assert info["is_success"]  # terminated: phi = 0 there
     assert rewards == pytest.approx([p + s for p, s in zip(paper, shaping, strict=True)])
-    x, y = start.lander.position
-    last = start.progress.remaining_distance(x, y)
-    assert sum(shaping) == pytest.approx(10.0 * (first - last), rel=1e-6)
-    assert sum(shaping) > 10.0 * 0.8 * first  # the pilot flew (nearly) the whole path
+    assert discounted(shaping, gamma) == pytest.approx(-phi_start, rel=1e-9)
+
+
+def test_a_crash_earns_the_same_discounted_shaping_as_the_flown_path():
+    # Potential-based: no action changes the episode's discounted shaping, diving included.
+    gamma = 0.99
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
+    env.reset(seed=0, options={"instruction": PATH})
+    phi_start = env.potential()
+    shaping = []
+    while True:
+        _, _, terminated, truncated, info = env.step([-1.0, 0.0])  # engines off: falls and crashes
+        shaping.append(info["shaping"])
+        if terminated or truncated:
+            break
+    assert terminated and not info["is_success"]
+    assert shaping[-1] > 0  # the crash step: phi(s) rises to 0
+    assert discounted(shaping, gamma) == pytest.approx(-phi_start, rel=1e-9)
+
+
+def test_a_truncated_episode_keeps_its_last_potential():
+    gamma = 0.99
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0", max_episode_steps=60), coef=10.0, gamma=gamma)
+    env.reset(seed=0, options={"instruction": PATH})
+    phi_start = env.potential()
+    rewards, shaping, paper, info = fly_pilot(env)
+    assert len(shaping) == 60 and env.potential() != 0.0  # cut by the time limit, not terminal
+    assert discounted(shaping, gamma) == pytest.approx(gamma**60 * env.potential() - phi_start, rel=1e-9)
+
+
+def test_gamma_must_be_a_discount():
+    for gamma in (0.0, 1.5):
+        with pytest.raises(ValueError, match="gamma"):
+            ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
 
 
 def test_flying_away_from_the_target_costs():
@@ -113,7 +148,7 @@ def test_landing_term_telescopes_over_an_episode():
     first = env.potential()
     rewards, shaping, paper, info = fly_pilot(env)
     assert info["is_success"]
-    assert sum(shaping) == pytest.approx(env.potential() - first, rel=1e-6)
+    assert sum(shaping) == pytest.approx(-first, rel=1e-6)  # gamma 1, phi = 0 at the end
 
 
 def test_shaping_coefficients_must_not_be_negative():

@@ -149,6 +149,23 @@ def test_evaluation_writes_metrics_per_suite_and_every_episode(project, curricul
     assert set(episodes.condition) == {"agent", "pilot", *ABLATIONS} and len(episodes) == 5 * len(paths)
 
 
+def test_evaluation_records_do_not_depend_on_the_worker_processes(project, monkeypatch):
+    """The stage flies its conditions in parallel processes; one condition flown here, in this
+    process, gives the very episodes the stage wrote."""
+    from pipeline.evaluation import episodes_table
+    from pipeline.stages.evaluate import fly_condition
+
+    monkeypatch.chdir(project)
+    written = pd.read_parquet(project / "data/eval/telugu/episodes.parquet")
+    for condition in ("agent", "text_shuffled"):
+        here = episodes_table(fly_condition("telugu", condition)).to_pandas()
+        there = written[written.condition == condition].reset_index(drop=True)
+        assert len(here) == len(there) > 0
+        pd.testing.assert_frame_equal(
+            here.drop(columns=["trajectory_x", "trajectory_y"]), there.drop(columns=["trajectory_x", "trajectory_y"])
+        )
+
+
 def test_dvc_metrics_show_stays_readable(project):
     shown = dvc("metrics", "show", "--json", cwd=project)
     document = json.loads(shown)
@@ -223,6 +240,19 @@ def test_an_evaluation_param_change_reruns_only_evaluate_and_report(project, tin
         dry = dvc("repro", "--dry", cwd=project)
         ran = set(re.findall(r"Running stage '([^']+)'", dry))
         assert ran == {"evaluate@telugu", "evaluate@multi", "report"}
+    finally:
+        (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
+
+
+def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_params_document):
+    """train_agent depends on the selected algorithm's section only (``${algo}`` in dvc.yaml)."""
+    changed = with_overrides(tiny_params_document, {"ppo": {"n_envs": 3}, "ddpg": {"action_noise_sigma": 0.2}})
+    (project / "params.yaml").write_text(yaml.safe_dump(changed, allow_unicode=True), encoding="utf-8")
+    try:
+        assert "up to date" in dvc("status", "train_agent@telugu", "train_agent@multi", cwd=project)
+        sac = with_overrides(tiny_params_document, {"sac": {"n_envs": 2}})
+        (project / "params.yaml").write_text(yaml.safe_dump(sac, allow_unicode=True), encoding="utf-8")
+        assert "modified:           sac" in dvc("status", "train_agent@telugu", cwd=project)
     finally:
         (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
 

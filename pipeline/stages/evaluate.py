@@ -19,12 +19,15 @@ ablations (``evaluate.ablation_episodes`` a path; ``pipeline.evaluation``). Outp
 from __future__ import annotations
 
 import json
+import multiprocessing
+import os
 import shutil
 import sys
+from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 
-from pipeline.agents import load_agent, make_guided_env
+from pipeline.agents import agent_record, load_agent, make_guided_env
 from pipeline.datasets import write_table
 from pipeline.evaluation import (
     ABLATIONS,
@@ -64,6 +67,29 @@ def write_json(file, document: dict) -> None:
     file.write_text(json.dumps(document, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
 
 
+def fly_condition(curriculum: str, condition: str) -> list:
+    """Every episode of one condition (the agent, the pilot or an ablation) on the curriculum's suites."""
+    params = load_params()
+    settings = params.evaluate
+    languages = params.curricula[curriculum]
+    suites = curriculum_suites(
+        languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
+    )
+    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
+    if condition == PILOT:
+        env, policy = gym.make("GuidedLunarLander-v0"), pilot_policy
+    else:
+        model, _, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
+        env, policy = make_guided_env(languages, guidance), policy_of(model)
+        if condition != AGENT:
+            env = Ablation(env, condition, guidance)
+    episodes = (settings.episodes, settings.holdout.episodes)
+    if condition in ABLATIONS:
+        episodes = (settings.ablation_episodes, min(settings.ablation_episodes, settings.holdout.episodes))
+    records = fly_suites(env, policy, paper_suites, episodes[0], params.seed, condition)
+    return records + fly_suites(env, policy, {HOLDOUT: suites[HOLDOUT]}, episodes[1], params.seed, condition)
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     params: Params = load_params()
@@ -72,9 +98,10 @@ def main(argv: list[str] | None = None) -> None:
     curriculum = argv[0]
     languages = params.curricula[curriculum]
     settings = params.evaluate
-    model, record, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
-    holdout = (settings.holdout.paths, settings.holdout.seed)
-    suites = curriculum_suites(languages, settings.suites[curriculum], holdout=holdout)
+    record = agent_record(paths.AGENTS / curriculum)  # a missing agent fails here, before any flight
+    suites = curriculum_suites(
+        languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
+    )
     paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
 
     report, data = paths.EVAL_REPORT / curriculum, paths.EVAL_EPISODES / curriculum
@@ -83,18 +110,16 @@ def main(argv: list[str] | None = None) -> None:
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
 
-    def fly(env: gym.Env, policy_for, condition: str, episodes: int, holdout_episodes: int) -> list:
-        records = fly_suites(env, policy_for, paper_suites, episodes, params.seed, condition)
-        return records + fly_suites(
-            env, policy_for, {HOLDOUT: suites[HOLDOUT]}, holdout_episodes, params.seed, condition
-        )
-
-    agent_env = make_guided_env(languages, guidance)
-    records = fly(agent_env, policy_of(model), AGENT, settings.episodes, settings.holdout.episodes)
-    records += fly(gym.make("GuidedLunarLander-v0"), pilot_policy, PILOT, settings.episodes, settings.holdout.episodes)
-    ablation_episodes = (settings.ablation_episodes, min(settings.ablation_episodes, settings.holdout.episodes))
-    for ablation in ABLATIONS:
-        records += fly(Ablation(agent_env, ablation, guidance), policy_of(model), ablation, *ablation_episodes)
+    # The five conditions are independent (every episode has its own seed): one process each, as
+    # many at once as there are cores, and the records are the same whatever the count.
+    conditions = (AGENT, PILOT, *ABLATIONS)
+    workers = min(len(conditions), os.cpu_count() or 1)
+    if workers > 1:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            flown = list(pool.map(fly_condition, [curriculum] * len(conditions), conditions))
+    else:
+        flown = [fly_condition(curriculum, condition) for condition in conditions]
+    records = [episode for batch in flown for episode in batch]
     table = episodes_table(records)
     write_table(table, data / EPISODES_FILE, EPISODES_SCHEMA)
 

@@ -28,6 +28,7 @@ from pipeline.agents import (
     RECORD_FILE,
     Checkpoint,
     GuidedEvalCallback,
+    discount,
     make_guided_env,
     make_model,
     make_training_env,
@@ -58,17 +59,22 @@ def main(argv: list[str] | None = None) -> None:
     out.mkdir(parents=True)
 
     training = params.training
+    gamma = discount(params.algo, settings)
     env = make_training_env(
-        languages, settings.n_envs, guidance, params.seed, training.shaping, training.landing_shaping
+        languages, settings.n_envs, guidance, params.seed, training.shaping, training.landing_shaping, gamma
     )
+    # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,
+        "seed": params.seed,
+        "languages": list(languages),
         "shaping": training.shaping,
         "landing_shaping": training.landing_shaping,
+        "shaping_gamma": gamma,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }
-    model = resume(checkpoints, run, params.algo, env)
+    model = resume(checkpoints, run, params.algo, settings.backend, env)
     if model is not None:
         print(f"train_agent: resuming {curriculum} from a checkpoint at {model.num_timesteps} steps")
     else:
@@ -95,7 +101,6 @@ def main(argv: list[str] | None = None) -> None:
     record.update(
         {
             "curriculum": curriculum,
-            "languages": list(languages),
             "steps": int(model.num_timesteps),
             "resumed_from_step": int(done_before),
             "wall_time_s": round(wall, 1),

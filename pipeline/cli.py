@@ -33,30 +33,40 @@ def _fly(args: argparse.Namespace) -> int:
 
     from pipeline.lexicon import default_lexicon
     from pipeline.params import ParamsError, load_params
+    from pipeline.shipped import agent_source, shipped_curricula
 
     path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
     try:
-        curricula = load_params().curricula
+        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()))
     except ParamsError as error:
         return _error(error)
     if args.curriculum not in curricula:  # a name, never a path
         return _error(
-            ValueError(f"unknown curriculum {args.curriculum!r}; curricula in params.yaml: {', '.join(curricula)}")
+            ValueError(
+                f"unknown curriculum {args.curriculum!r}; curricula (params.yaml, shipped agents): "
+                f"{', '.join(curricula)}"
+            )
         )
     if args.gif is not None:
         folder = Path(args.gif).resolve().parent
         if not folder.is_dir() or not os.access(folder, os.W_OK):
             return _error(ValueError(f"cannot write the GIF {args.gif}: {folder} is not a writable folder"))
+    source = agent_source(args.curriculum)
+    if source is None:
+        return _error(
+            f"no {args.curriculum} agent: neither your own run's (models/agents/{args.curriculum}) nor a shipped "
+            f"one; `dvc repro train_agent@{args.curriculum}` makes it"
+        )
     from pipeline.agents import load_agent
     from pipeline.flight import flight_images, fly, write_gif
-    from pipeline.stages import paths
 
     try:
-        model, record, guidance = load_agent(paths.AGENTS / args.curriculum, paths.ENCODERS)
-    except Exception as error:  # missing, mismatched or damaged files: a set-up error, not a failed flight
+        model, record, guidance = load_agent(source.agent_dir, source.encoder_dir)
+    except Exception as error:  # mismatched or damaged files: a set-up error, not a failed flight
         return _error(
-            f"cannot load the {args.curriculum} agent ({error}); `dvc repro train_agent@{args.curriculum}` makes it"
+            f"cannot load {source.describe()}: {error}; `dvc repro train_agent@{args.curriculum}` makes it anew"
         )
+    print(f"using {source.describe()}")
     print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
 
     def reached(step: int, waypoint) -> None:
@@ -70,6 +80,18 @@ def _fly(args: argparse.Namespace) -> int:
         write_gif(flight_images(flight, path, f"{args.curriculum} agent, seed {args.seed}"), args.gif)
         print(f"wrote {args.gif}")
     return 0 if r.success else 1
+
+
+def _ship(args: argparse.Namespace) -> int:
+    from pipeline.params import load_params
+    from pipeline.shipped import SHIPPED, ship
+
+    try:
+        manifest = ship(list(load_params().curricula))
+    except FileNotFoundError as error:
+        return _error(error)
+    print(f"shipped {', '.join(manifest['agents'])} and their encoders in {SHIPPED}")
+    return 0
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -148,8 +170,9 @@ def main(argv: list[str] | None = None) -> int:
     fly = commands.add_parser(
         "fly",
         help="fly a trained agent on any instruction",
-        description="Fly the trained agent of a curriculum (models/agents/<curriculum>, made by `dvc repro`) "
-        "on an instruction: waypoints separated by commas, each in English, Telugu, Tamil or Malayalam, from "
+        description="Fly the trained agent of a curriculum on an instruction (your own run's, in "
+        "models/agents/<curriculum>, made by `dvc repro`; else the shipped reference agent, models/shipped): "
+        "an instruction is waypoints separated by commas, each in English, Telugu, Tamil or Malayalam, from "
         "'top center' to 'bottom center'. Prints each waypoint as it is reached, the paper's reward and the "
         "outcome; exit status 0 on success, 1 on a failed flight, 2 on any user or set-up error (a bad "
         "instruction, an unknown curriculum, a missing or damaged agent, an unwritable GIF path), checked "
@@ -157,11 +180,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     fly.add_argument("instruction", help='e.g. "top center, మధ్య కుడి, நடு மையம், bottom center"')
     fly.add_argument(
-        "--curriculum", default="multi", help="which trained agent flies: a curriculum of params.yaml (default: multi)"
+        "--curriculum",
+        default="multi",
+        help="which trained agent flies: a curriculum of params.yaml or of the shipped agents (default: multi)",
     )
     fly.add_argument("--seed", type=int, default=0, help="env seed: terrain and initial push (default 0)")
     fly.add_argument("--gif", metavar="FILE", help="also write the flight as an animated GIF")
     fly.set_defaults(run=_fly)
+
+    ship_command = commands.add_parser(
+        "ship",
+        help="copy the current run's agents and encoders to models/shipped (after a new reference run)",
+        description="Copy models/agents/<curriculum> of every curriculum in params.yaml and models/encoders to "
+        "models/shipped, with their DVC hashes in models/shipped/shipped.json (they must equal dvc.lock's).",
+    )
+    ship_command.set_defaults(run=_ship)
 
     compare = commands.add_parser(
         "compare",

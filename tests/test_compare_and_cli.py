@@ -206,13 +206,13 @@ def test_fly_with_a_damaged_agent_is_a_set_up_error(project_folder, capsys):
     (agent / "agent.json").write_text("{truncated", encoding="utf-8")
     assert main(["fly", "top center, middle center, bottom center"]) == 2
     err = capsys.readouterr().err
-    assert "cannot load the multi agent" in err and "train_agent@multi" in err
+    assert "cannot load your own run's agent (models/agents/multi)" in err and "train_agent@multi" in err
 
 
 @pytest.mark.parametrize("curriculum", ["kannada", "../../etc", "/tmp/agent"])
 def test_fly_takes_only_a_curriculum_of_the_params(project_folder, capsys, curriculum):
     assert main(["fly", "top center, middle center, bottom center", "--curriculum", curriculum]) == 2
-    assert "curricula in params.yaml: telugu, multi" in capsys.readouterr().err
+    assert "curricula (params.yaml, shipped agents): multi, telugu" in capsys.readouterr().err
 
 
 def test_fly_checks_the_gif_path_before_flying(project_folder, capsys):
@@ -243,3 +243,27 @@ def test_fly_help_explains_the_instruction(capsys):
     assert exit_info.value.code == 0
     out = capsys.readouterr().out
     assert "commas" in out and "--gif" in out and "--curriculum" in out
+
+
+def test_fly_uses_the_shipped_agent_when_there_is_no_own_run(project_folder, capsys):
+    shutil.copytree(ROOT / "models/shipped", project_folder / "models/shipped")
+    gif = project_folder / "flight.gif"
+    code = main(["fly", "top center, middle left, bottom center", "--curriculum", "telugu", "--gif", str(gif)])
+    out = capsys.readouterr().out
+    outcomes = ("success: every waypoint", "crashed", "time limit", "came to rest")
+    assert code == (0 if outcomes[0] in out else 1) and any(outcome in out for outcome in outcomes)
+    assert "using the shipped reference agent (models/shipped/telugu)" in out
+    assert gif.stat().st_size > 0
+
+
+def test_an_own_run_takes_precedence_over_the_shipped_agent(project_folder):
+    from pipeline.shipped import agent_source
+
+    shutil.copytree(ROOT / "models/shipped", project_folder / "models/shipped")
+    assert agent_source("multi").shipped
+    own = project_folder / "models/agents/multi"
+    own.mkdir(parents=True)
+    (own / "model.zip").write_bytes(b"")
+    source = agent_source("multi")
+    assert not source.shipped and source.agent_dir.as_posix() == "models/agents/multi"
+    assert source.encoder_dir.as_posix() == "models/encoders"

@@ -138,3 +138,24 @@ def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
     assert readme_block("experiments") == averages_markdown(experiments).strip()
     page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
     assert comparison_markdown(experiments).strip() in page
+
+
+def locked_hashes() -> dict[str, str]:
+    """Output path -> the md5 ``dvc.lock`` records for it."""
+    lock = yaml.safe_load((ROOT / "dvc.lock").read_text(encoding="utf-8"))
+    return {out["path"]: out["md5"] for stage in lock["stages"].values() for out in stage.get("outs", [])}
+
+
+def test_the_shipped_agents_are_the_committed_runs():
+    from pipeline.shipped import MANIFEST, SHIPPED, dvc_dir_hash
+
+    locked = locked_hashes()
+    manifest = read(f"{SHIPPED.as_posix()}/{MANIFEST}")
+    assert sorted(manifest["agents"]) == sorted(PARAMS.curricula)
+    assert dvc_dir_hash(ROOT / SHIPPED / "encoders") == manifest["encoders"] == locked["models/encoders"]
+    for curriculum in PARAMS.curricula:
+        folder = ROOT / SHIPPED / curriculum
+        assert dvc_dir_hash(folder) == manifest["agents"][curriculum] == locked[f"models/agents/{curriculum}"]
+        record = read(f"{SHIPPED.as_posix()}/{curriculum}/agent.json")
+        assert record["curriculum"] == curriculum and record["steps"] == PARAMS.algos[record["algo"]].steps[curriculum]
+        assert {path.name for path in folder.iterdir()} == {"model.zip", "agent.json"}  # no replay buffer

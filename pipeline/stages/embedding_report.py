@@ -21,11 +21,14 @@ from pathlib import Path as FilePath
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
 import numpy as np
 import pandas as pd
+from matplotlib.offsetbox import AnnotationBbox, DrawingArea, HPacker, OffsetImage, VPacker
+from matplotlib.patches import Circle
+from PIL import Image, ImageDraw
 from sklearn.metrics import roc_auc_score
 
 from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, load_frames, read_table
 from pipeline.encoders import BimodalEncoder
-from pipeline.fonts import font_file
+from pipeline.fonts import font_file, font_for
 from pipeline.lexicon import default_lexicon
 from pipeline.machine import use_torch_threads
 from pipeline.params import load_params
@@ -121,22 +124,61 @@ def umap_2d(vectors: np.ndarray, seed: int, neighbours: int) -> np.ndarray:
     return reducer.fit_transform(vectors)
 
 
+LABEL_PIXELS = 40  # font size of a label image; drawn at LABEL_ZOOM of it
+LABEL_ZOOM = 0.25
+
+
+def label_image(text: str, language: str) -> np.ndarray:
+    """``text`` drawn in its own script (Pillow with Raqm shapes Indic conjuncts and vowel signs,
+    which matplotlib's text does not), as an RGBA array for matplotlib's ``OffsetImage``."""
+    font = font_for(language, LABEL_PIXELS)
+    left, top, right, bottom = font.getbbox(text)
+    image = Image.new("RGBA", (right - left + 4, bottom - top + 4), (255, 255, 255, 0))
+    ImageDraw.Draw(image).text((2 - left, 2 - top), text, font=font, fill=(0, 0, 0, 255))
+    return np.asarray(image)
+
+
+def place_label(axes, image: np.ndarray, xy, alignment, coordinates="data") -> None:
+    box = OffsetImage(image, zoom=LABEL_ZOOM)
+    axes.add_artist(
+        AnnotationBbox(box, xy, xycoords=coordinates, box_alignment=alignment, frameon=False, annotation_clip=False)
+    )
+
+
 def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
-    figure, axes = plt.subplots(figsize=(7, 5.5))
+    """The text UMAP; its key gives each region's colour with the region's phrase in every language,
+    each in its own script."""
+    figure, axes = plt.subplots(figsize=(11, 5))
     for language, marker in MARKERS.items():
         for k, region in enumerate(REGIONS):
             part = points[(points.language == language) & (points.region == region)]
             axes.scatter(
                 part.umap_x, part.umap_y, marker=marker, color=COLORS[k], s=70, edgecolor="black", linewidth=0.5
             )
-    handles = [plt.Line2D([], [], color=COLORS[k], marker="o", linestyle="", label=r) for k, r in enumerate(REGIONS)]
-    handles += [
+    rows = []
+    for k, region in enumerate(REGIONS):
+        swatch = DrawingArea(12, 12)
+        swatch.add_artist(Circle((6, 6), 5, color=COLORS[k]))
+        phrases = points[points.region == region]
+        images = [OffsetImage(label_image(row.text, row.language), zoom=LABEL_ZOOM) for row in phrases.itertuples()]
+        rows.append(HPacker(children=[swatch, *images], align="center", pad=0, sep=8))
+    key = AnnotationBbox(
+        VPacker(children=rows, align="left", pad=0, sep=6),
+        (1.02, 1.0),
+        xycoords="axes fraction",
+        box_alignment=(0, 1),
+        frameon=False,
+    )
+    axes.add_artist(key)
+    languages = [
         plt.Line2D([], [], color="black", markerfacecolor="none", marker=m, linestyle="", label=lang)
         for lang, m in MARKERS.items()
     ]
-    axes.legend(handles=handles, fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    legend = axes.legend(handles=languages, fontsize=8, loc="lower left", bbox_to_anchor=(1.02, 0.0), ncols=4)
+    for outside in (key, legend):  # beside the axes, in the space the layout leaves them
+        outside.set_in_layout(False)
     axes.set_title("UMAP of region text embeddings (colour: region, marker: language)")
-    save_figure(figure, path, dpi=110)
+    save_figure(figure, path, dpi=110, rect=(0, 0, 0.5, 1))
 
 
 def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
@@ -149,13 +191,17 @@ def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
     save_figure(figure, path, dpi=110)
 
 
-def plot_similarity(similarity: pd.DataFrame, path: FilePath) -> None:
+def plot_similarity(similarity: pd.DataFrame, languages: list[str], path: FilePath) -> None:
+    """The heatmap of every region text against every other, each labelled in its own script."""
     figure, axes = plt.subplots(figsize=(11, 10))
     image = axes.imshow(similarity.to_numpy(), cmap="RdBu_r", vmin=-1, vmax=1)
-    labels = list(similarity.index)
-    # Labelled "language: region" rather than in each script: tick labels take one font.
-    axes.set_xticks(range(len(labels)), labels, rotation=90, fontsize=7)
-    axes.set_yticks(range(len(labels)), labels, fontsize=7)
+    count = len(similarity)
+    axes.set_xticks(range(count), [""] * count)
+    axes.set_yticks(range(count), [""] * count)
+    for k, (text, language) in enumerate(zip(similarity.index, languages, strict=True)):
+        label = label_image(text, language)
+        place_label(axes, label, (-0.01, k), (1.0, 0.5), ("axes fraction", "data"))
+        place_label(axes, np.rot90(label), (k, -0.01), (0.5, 1.0), ("data", "axes fraction"))
     figure.colorbar(image, fraction=0.04)
     axes.set_title("Cosine similarity of all region texts")
     save_figure(figure, path, dpi=100)
@@ -202,11 +248,11 @@ def main() -> None:
     image_points.to_csv(out / "image_umap.csv", index=False)
     plot_image_umap(image_points, out / "image_umap.png")
 
-    labels = [f"{lang}: {region}" for lang, region in zip(catalogue.language, catalogue.region, strict=True)]
     unit_text = unit(text_vectors)
+    labels = list(catalogue.text)  # the phrases themselves, as the paper's figures label them
     similarity = pd.DataFrame(unit_text @ unit_text.T, index=labels, columns=labels).round(4)
     similarity.to_csv(out / "text_similarity.csv")
-    plot_similarity(similarity, out / "text_similarity.png")
+    plot_similarity(similarity, list(catalogue.language), out / "text_similarity.png")
 
     table = table_2(model).head(5)
     table = table.astype(object).where(table.notna(), None)  # None prints as missingval, NaN as "nan"

@@ -69,7 +69,11 @@ def discount(name: str, settings: AlgoParams) -> float:
 
 
 def monitored_env(
-    languages: Sequence[str], shaping: float = 0.0, landing_shaping: float = 0.0, gamma: float = 1.0
+    languages: Sequence[str],
+    shaping: float = 0.0,
+    landing_shaping: float = 0.0,
+    gamma: float = 1.0,
+    shaping_form: str = "discounted",
 ) -> gym.Env:
     """The rendering env on the training paths in ``languages``, with SB3's episode Monitor.
 
@@ -80,7 +84,7 @@ def monitored_env(
     env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
     env = Monitor(env, info_keywords=("is_success",))
     if shaping > 0 or landing_shaping > 0:
-        return ProgressShaping(env, shaping, landing_shaping, gamma)
+        return ProgressShaping(env, shaping, landing_shaping, gamma, shaping_form)
     return env
 
 
@@ -97,12 +101,15 @@ def make_training_env(
     shaping: float = 0.0,
     landing_shaping: float = 0.0,
     gamma: float = 1.0,
+    shaping_form: str = "discounted",
 ) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
-    venv = DummyVecEnv(
-        [lambda: FrameObservation(monitored_env(languages, shaping, landing_shaping, gamma), guidance.phrase_index)]
-        * n_envs
-    )
+
+    def make() -> gym.Env:
+        env = monitored_env(languages, shaping, landing_shaping, gamma, shaping_form)
+        return FrameObservation(env, guidance.phrase_index)
+
+    venv = DummyVecEnv([make] * n_envs)
     venv.seed(seed)
     return GuidanceVecEnv(venv, guidance)
 

@@ -76,6 +76,7 @@ class EncodersParams:
 
 
 ALGOS = ("sac", "ppo", "ddpg")
+SHAPING_FORMS = ("discounted", "undiscounted")  # pipeline.shaping
 BACKENDS = ("sb3", "sbx")  # Stable-Baselines3 (PyTorch) and SBX (JAX): pipeline.agents
 
 
@@ -108,6 +109,9 @@ class TrainingParams:
     landing_shaping: float = 0.0
     """Training reward only: once the pad is the target, this much per world unit of the final
     approach's distance from the pad's center line (``pipeline.shaping``); 0: no such term."""
+    shaping_form: str = "discounted"
+    """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
+    policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""
 
 
 @dataclass(frozen=True)
@@ -244,8 +248,15 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         curricula[str(name)] = languages_of
     algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
     training = _Section(
-        document, "training", ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping")
+        document,
+        "training",
+        ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping", "shaping_form"),
     )
+    shaping_form = training.values.get("shaping_form", "discounted")
+    if shaping_form not in SHAPING_FORMS:
+        raise ParamsError(
+            f"{PARAMS_FILE}: 'training.shaping_form' is {shaping_form!r}; valid forms: {', '.join(SHAPING_FORMS)}"
+        )
 
     evaluate = _Section(document, "evaluate", ("episodes", "ablation_episodes", "holdout", "suites"))
     holdout = _Section({"evaluate.holdout": evaluate.get("holdout")}, "evaluate.holdout", ("paths", "episodes", "seed"))
@@ -313,6 +324,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             checkpoint_every=training.integer("checkpoint_every", 1),
             shaping=training.number("shaping"),
             landing_shaping=training.number("landing_shaping"),
+            shaping_form=shaping_form,
         ),
         evaluate=EvaluateParams(
             episodes=episodes,

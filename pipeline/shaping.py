@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from pipeline.params import SHAPING_FORMS
 from pipeline.regions import LANDED_Y, PAD_X, REGION_H
 
 LANDING_BAND = REGION_H / 2  # height above the landed position over which the landing term fades in
@@ -37,17 +38,29 @@ class ProgressShaping(gym.Wrapper):
     per world unit the final approach is off the pad's center line; ``phi = 0`` once terminated.
 
     :param gamma: the discount of the algorithm that trains on the shaped reward.
+    :param form: ``"discounted"`` (the above, which keeps the optimal policy) or
+        ``"undiscounted"``: ``phi(s') - phi(s)`` with ``phi`` kept at a terminal state, the form of
+        Gymnasium's LunarLander and of this project's runs before commit e3c6c57. It pays nothing
+        back when an episode ends far from the pad, which makes a crash cost the path left to fly,
+        and adds ``(1 - gamma) * phi(s')`` a step: it does not keep the optimal policy.
 
     The shaping term of each step is in ``info["shaping"]``.
     """
 
-    def __init__(self, env: gym.Env, coef: float, landing: float = 0.0, gamma: float = 1.0) -> None:
+    def __init__(
+        self, env: gym.Env, coef: float, landing: float = 0.0, gamma: float = 1.0, form: str = "discounted"
+    ) -> None:
         super().__init__(env)
         for name, value in (("coef", coef), ("landing", landing)):
             if value < 0:
                 raise ValueError(f"{name} must be >= 0, not {value}")
         if not 0 < gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], not {gamma}")
+        if form not in SHAPING_FORMS:
+            raise ValueError(f"form must be one of {', '.join(SHAPING_FORMS)}, not {form!r}")
+        if form == "undiscounted":
+            gamma = 1.0
+        self.form = form
         self.coef = coef
         self.landing = landing
         self.gamma = gamma
@@ -71,7 +84,7 @@ class ProgressShaping(gym.Wrapper):
 
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
-        potential = 0.0 if terminated else self.potential()
+        potential = 0.0 if terminated and self.form == "discounted" else self.potential()
         shaping = self.gamma * potential - self._potential
         self._potential = potential
         info["shaping"] = shaping

@@ -154,3 +154,28 @@ def test_landing_term_telescopes_over_an_episode():
 def test_shaping_coefficients_must_not_be_negative():
     with pytest.raises(ValueError, match="landing must be >= 0"):
         ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=-1.0)
+
+
+def test_the_undiscounted_form_keeps_the_potential_at_the_end_and_telescopes():
+    # The earlier form, kept for comparison: phi(s') - phi(s), no payback when an episode ends.
+    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=0.99, form="undiscounted")
+    env.reset(seed=0, options={"instruction": PATH})
+    first = env.potential()
+    shaping = []
+    while True:
+        _, _, terminated, truncated, info = env.step([-1.0, 0.0])  # falls and crashes
+        shaping.append(info["shaping"])
+        if terminated or truncated:
+            break
+    assert terminated and sum(shaping) == pytest.approx(env.potential() - first, rel=1e-9)
+    assert shaping[-1] < 5  # no payback of the path left to fly
+    with pytest.raises(ValueError, match="form must be one of discounted, undiscounted"):
+        ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, form="proper")
+
+
+def test_an_unknown_shaping_form_names_the_valid_ones(default_params_document):
+    from pipeline.params import ParamsError, parse_params
+
+    document = {**default_params_document, "training": {**default_params_document["training"], "shaping_form": "x"}}
+    with pytest.raises(ParamsError, match="'training.shaping_form' is 'x'; valid forms: discounted, undiscounted"):
+        parse_params(document)

@@ -61,7 +61,14 @@ def main(argv: list[str] | None = None) -> None:
     training = params.training
     gamma = discount(params.algo, settings)
     env = make_training_env(
-        languages, settings.n_envs, guidance, params.seed, training.shaping, training.landing_shaping, gamma
+        languages,
+        settings.n_envs,
+        guidance,
+        params.seed,
+        training.shaping,
+        training.landing_shaping,
+        gamma,
+        training.shaping_form,
     )
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
@@ -71,6 +78,7 @@ def main(argv: list[str] | None = None) -> None:
         "shaping": training.shaping,
         "landing_shaping": training.landing_shaping,
         "shaping_gamma": gamma,
+        "shaping_form": training.shaping_form,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }

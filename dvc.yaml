@@ -12,6 +12,7 @@ stages:
       - pipeline/render.py
       - pipeline/pilot.py
       - pipeline/regions.py
+      - pipeline/routes.py
       - pipeline/lexicon.py
       - pipeline/suites.py
       - pipeline/params.py
@@ -37,6 +38,7 @@ stages:
       - pipeline/stages/paths.py
       - pipeline/lexicon.py
       - pipeline/regions.py
+      - pipeline/routes.py
       - pipeline/params.py
       - pipeline/datasets.py
       - pipeline/data/lexicon.json
@@ -62,6 +64,7 @@ stages:
       - pipeline/datasets.py
       - pipeline/__init__.py
       - pipeline/regions.py
+      - pipeline/routes.py
       - pipeline/suites.py
       - data/raw
       - data/pairs
@@ -85,6 +88,7 @@ stages:
       - pipeline/datasets.py
       - pipeline/__init__.py
       - pipeline/regions.py
+      - pipeline/routes.py
       - pipeline/render.py
       - pipeline/suites.py
       - data/raw
@@ -117,6 +121,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/plots.py
       - pipeline/regions.py
+      - pipeline/routes.py
       - pipeline/render.py
       - pipeline/suites.py
       - data/raw
@@ -131,12 +136,14 @@ stages:
 
   train_agent:
     matrix:
-      curriculum: [telugu, multi]
+      curriculum: [telugu, multi, generated]
     cmd: python -m pipeline.stages.train_agent ${item.curriculum}
     deps:
       - pipeline/stages/train_agent.py
       - pipeline/stages/paths.py
       - pipeline/agents.py
+      - pipeline/evaluation.py
+      - pipeline/pilot.py
       - pipeline/shaping.py
       - pipeline/guidance.py
       - pipeline/machine.py
@@ -146,6 +153,7 @@ stages:
       - pipeline/reward.py
       - pipeline/render.py
       - pipeline/regions.py
+      - pipeline/routes.py
       - pipeline/lexicon.py
       - pipeline/suites.py
       - pipeline/params.py
@@ -159,6 +167,7 @@ stages:
       - curricula.${item.curriculum}
       - training
       - encoders.embedding_dim
+      - evaluate.holdout   # a generated curriculum never draws a holdout route
       - ${algo}   # the selected algorithm's section only: `-S ppo.n_envs=8` leaves SAC agents up to date
     outs:
       - models/agents/${item.curriculum}
@@ -167,7 +176,7 @@ stages:
 
   evaluate:
     matrix:
-      curriculum: [telugu, multi]
+      curriculum: [telugu, multi, generated]
     cmd: python -m pipeline.stages.evaluate ${item.curriculum}
     deps:
       - pipeline/stages/evaluate.py

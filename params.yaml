@@ -44,9 +44,12 @@ encoders:
 # --- RL agents (stage train_agent, a matrix over the curricula) ---
 algo: sac                # sac, ppo or ddpg: `dvc exp run -S algo=ppo`
 
-curricula:               # the paper's two experiments
+curricula:               # the paper's two experiments, and one that draws a new route every episode
   telugu: {languages: [te]}              # the 9 Telugu training paths
   multi: {languages: [en, te, ta, ml]}   # the 36 paths in four languages
+  generated:                             # random valid routes, none of an evaluation suite
+    languages: [en, te, ta, ml]          # each waypoint's language drawn at random
+    generate: {min_waypoints: 3, max_waypoints: 8}
 
 training:
   eval_every: 10000      # env steps between evaluations on the curriculum's paths
@@ -54,12 +57,13 @@ training:
   checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
   shaping: 10.0          # training reward only: + this much per world unit flown along the path (0: paper reward)
   landing_shaping: 20    # training reward only: + this much per world unit the final approach nears the pad's center line
+  part_way: 0.5          # share of training episodes that start at a random later waypoint of their path
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the backend's class as keyword arguments). Steps are sized for the 2-core machine; the
 # paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
 sac:
-  steps: {telugu: 150000, multi: 200000}  # the 200k/250k run: 100% training-path success by 110k / 100k
+  steps: {telugu: 150000, multi: 200000, generated: 200000}
   n_envs: 4                 # frames embedded in one batch; one update per env step all the same
   backend: sbx              # sbx (JAX, ~1.7x faster here) or sb3 (PyTorch): the same algorithm
   net_arch: [256, 256]      # Zoo: [400, 300]
@@ -75,7 +79,7 @@ sac:
     learning_starts: 5000   # Zoo: 10000
 
 ppo:
-  steps: {telugu: 500000, multi: 500000}
+  steps: {telugu: 500000, multi: 500000, generated: 500000}
   n_envs: 16
   net_arch: [64, 64]
   hyperparameters:
@@ -87,7 +91,7 @@ ppo:
     ent_coef: 0.01
 
 ddpg:
-  steps: {telugu: 200000, multi: 250000}
+  steps: {telugu: 200000, multi: 250000, generated: 250000}
   n_envs: 1
   net_arch: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
@@ -108,3 +112,4 @@ evaluate:
   suites:                # besides `seen` (the curriculum's training paths), always flown
     telugu: [unseen_telugu]          # paper Table 3
     multi: [mixed, unseen_multi]     # paper Tables 4 and 5
+    generated: [mixed, unseen_telugu, unseen_multi]

@@ -28,6 +28,7 @@ from pipeline.episodes import run_episode
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
 from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
+from pipeline.routes import RouteGenerator
 from pipeline.shaping import ProgressShaping
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
@@ -69,15 +70,27 @@ def discount(name: str, settings: AlgoParams) -> float:
 
 
 def monitored_env(
-    languages: Sequence[str], shaping: float = 0.0, landing_shaping: float = 0.0, gamma: float = 1.0
+    languages: Sequence[str],
+    shaping: float = 0.0,
+    landing_shaping: float = 0.0,
+    gamma: float = 1.0,
+    generator: RouteGenerator | None = None,
+    part_way: float = 0.0,
 ) -> gym.Env:
-    """The rendering env on the training paths in ``languages``, with SB3's episode Monitor.
+    """The rendering env on the training paths in ``languages`` (or on the ``generator``'s routes),
+    with SB3's episode Monitor; ``part_way`` of its episodes start part way along their path.
 
     With ``shaping`` or ``landing_shaping`` > 0 the agent is trained on the shaped reward
     (``pipeline.shaping``, discounted by the training algorithm's ``gamma``); the Monitor, inside
     the shaping, still records the paper's reward.
     """
-    env = gym.make("GuidedLunarLander-v0", languages=list(languages), render_mode="rgb_array")
+    env = gym.make(
+        "GuidedLunarLander-v0",
+        languages=list(languages),
+        render_mode="rgb_array",
+        generator=generator,
+        part_way=part_way,
+    )
     env = Monitor(env, info_keywords=("is_success",))
     if shaping > 0 or landing_shaping > 0:
         return ProgressShaping(env, shaping, landing_shaping, gamma)
@@ -97,12 +110,16 @@ def make_training_env(
     shaping: float = 0.0,
     landing_shaping: float = 0.0,
     gamma: float = 1.0,
+    generator: RouteGenerator | None = None,
+    part_way: float = 0.0,
 ) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
-    venv = DummyVecEnv(
-        [lambda: FrameObservation(monitored_env(languages, shaping, landing_shaping, gamma), guidance.phrase_index)]
-        * n_envs
-    )
+
+    def make() -> gym.Env:
+        env = monitored_env(languages, shaping, landing_shaping, gamma, generator, part_way)
+        return FrameObservation(env, guidance.phrase_index)
+
+    venv = DummyVecEnv([make] * n_envs)
     venv.seed(seed)
     return GuidanceVecEnv(venv, guidance)
 

@@ -9,9 +9,10 @@ from gymnasium.envs.box2d.lunar_lander import FPS, LunarLander
 from gymnasium.utils import EzPickle
 
 from pipeline.lexicon import Lexicon, Path, default_lexicon
-from pipeline.regions import LANDED_Y, REGION_H, WORLD_H, WORLD_W
+from pipeline.regions import LANDED_Y, REGION_H, WORLD_H, WORLD_W, region_center
 from pipeline.render import FrameRenderer
 from pipeline.reward import LanderState, PaperReward
+from pipeline.routes import RouteGenerator
 from pipeline.suites import PAPER_LANGUAGES, training_paths
 
 TOP_MARGIN = REGION_H / 2  # the lander may rise this far above the screen before it counts as out
@@ -40,6 +41,16 @@ class GuidedLunarLander(LunarLander):
     ``languages`` (default: ``en, te, ta, ml``, 36 paths). ``reset(options={"instruction": ...})``
     flies the given instruction instead. Instructions are checked when given, before any physics
     runs: an invalid one raises :class:`~pipeline.lexicon.InstructionError`.
+
+    With a ``generator`` (:class:`~pipeline.routes.RouteGenerator`) each reset draws a fresh route
+    instead, each waypoint in a language drawn from ``languages`` (the ``generated`` curriculum).
+
+    ## Starting part way (training only)
+    ``reset(options={"start": k})`` starts the episode at waypoint ``k`` (0 < k < last): the lander
+    is placed at the center of that waypoint's region, with the usual random push, and the
+    waypoints up to ``k`` count as reached, so that waypoint ``k + 1`` is the first target. With
+    ``part_way`` > 0, that share of the resets without a ``start`` start at a waypoint drawn
+    uniformly from those a path has between its first and its last (none for a path of two).
 
     ## Action space
     ``Box(-1, 1, (2,), float32)``, LunarLander's continuous throttles: main engine (off below 0,
@@ -94,7 +105,8 @@ class GuidedLunarLander(LunarLander):
     step here, so ``render()`` has no side effects.
 
     ## Arguments
-    ``gym.make("GuidedLunarLander-v0", paths=None, languages=None, render_mode=None)``.
+    ``gym.make("GuidedLunarLander-v0", paths=None, languages=None, render_mode=None, generator=None,
+    part_way=0.0)``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
@@ -105,13 +117,27 @@ class GuidedLunarLander(LunarLander):
         languages: Sequence[str] | None = None,
         render_mode: str | None = None,
         lexicon: Lexicon | None = None,
+        generator: RouteGenerator | None = None,
+        part_way: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported; use one of {self.metadata['render_modes']}"
             )
         super().__init__(render_mode=render_mode, continuous=True)
-        EzPickle.__init__(self, paths=paths, languages=languages, render_mode=render_mode, lexicon=lexicon)
+        EzPickle.__init__(
+            self,
+            paths=paths,
+            languages=languages,
+            render_mode=render_mode,
+            lexicon=lexicon,
+            generator=generator,
+            part_way=part_way,
+        )
+        if not 0.0 <= part_way <= 1.0:
+            raise ValueError(f"part_way is a share of episodes, in [0, 1], not {part_way}")
+        self.generator = generator
+        self.part_way = part_way
         self.lexicon = lexicon or default_lexicon()
         self.languages = self.lexicon.check_languages(languages or PAPER_LANGUAGES)
         if paths is None:
@@ -138,13 +164,35 @@ class GuidedLunarLander(LunarLander):
         return self.reward_fn.progress
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        instruction = (options or {}).get("instruction")
+        options = options or {}
+        instruction = options.get("instruction")
         chosen = self._as_paths(instruction)[0] if instruction is not None else None
+        start = options.get("start")
+        if start is not None and (isinstance(start, bool) or not isinstance(start, int | np.integer)):
+            raise TypeError(f"options['start'] is a waypoint index (int), not {type(start).__name__}")
+        if chosen is not None and start is not None and not 0 <= start < len(chosen) - 1:
+            raise ValueError(f"start {start} is not a waypoint before the last of {chosen.instruction!r}")
         self._episode_started = False  # LunarLander.reset takes one physics step of its own
         observation, _ = super().reset(seed=seed)
-        self.path = chosen or self.paths[int(self.np_random.integers(len(self.paths)))]
+        if chosen is not None:
+            self.path = chosen
+        elif self.generator is not None:
+            route = self.generator.draw(self.np_random)
+            languages = [self.languages[int(i)] for i in self.np_random.integers(len(self.languages), size=len(route))]
+            self.path = self.lexicon.make_path(route, languages)
+        else:
+            self.path = self.paths[int(self.np_random.integers(len(self.paths)))]
+        if start is None:
+            start = 0
+            # Drawn only when asked for, so that part_way = 0 leaves the env's random stream as it was.
+            if self.part_way > 0 and len(self.path) > 2 and self.np_random.random() < self.part_way:
+                start = int(self.np_random.integers(1, len(self.path) - 1))
+        elif not 0 <= start < len(self.path) - 1:
+            raise ValueError(f"start {start} is not a waypoint before the last of {self.path.instruction!r}")
+        if start > 0:
+            observation = self._place_lander(*region_center(self.path.waypoints[start].region))
         state = self.lander_state(observation)
-        self.reward_fn.reset(self.path, state)
+        self.reward_fn.reset(self.path, state, start)
         self._episode_started = True
         return observation, self._info(state, {}, success=False)
 
@@ -160,6 +208,15 @@ class GuidedLunarLander(LunarLander):
         outcome = self.reward_fn.step(state)
         info = self._info(state, outcome.terms.as_dict(), success=outcome.success)
         return observation, outcome.terms.total, outcome.terminated, False, info
+
+    def _place_lander(self, x: float, y: float) -> np.ndarray:
+        """Move the lander and its legs, joints intact, so that its body is at ``(x, y)``; their
+        velocities (the reset's random push) are kept. One physics step, as LunarLander's reset
+        takes, gives the observation there."""
+        dx, dy = x - self.lander.position[0], y - self.lander.position[1]
+        for body in (self.lander, *self.legs):
+            body.position = (body.position[0] + dx, body.position[1] + dy)
+        return self.step(np.zeros(2, dtype=np.float32))[0]  # before _episode_started: physics only
 
     def lander_state(self, observation: np.ndarray) -> LanderState:
         """The reward's view of the lander (``observation`` is LunarLander's sensor vector)."""

@@ -48,9 +48,9 @@ from tqdm import tqdm
 
 from pipeline.episodes import EpisodeResult, Policy, run_episode
 from pipeline.lexicon import Lexicon, default_lexicon
-from pipeline.params import MAX_EPISODES_PER_PATH
+from pipeline.params import MAX_EPISODES_PER_PATH, GenerateParams
 from pipeline.regions import COLUMNS, REGIONS, grid_position
-from pipeline.routes import draw_routes
+from pipeline.routes import RouteGenerator, draw_routes
 from pipeline.suites import SEEN, SuitePath, seen_suite, suite, suite_names, suite_title, training_routes
 
 # Seeds of evaluation episodes: far above those of training (small) and of the training-time
@@ -112,6 +112,27 @@ def holdout_suite(languages: Sequence[str], count: int, seed: int, lexicon: Lexi
         SuitePath(lexicon.make_path(route, [languages[i] for i in rng.integers(len(languages), size=len(route))]), {})
         for route in routes
     ]
+
+
+def evaluation_routes(holdout: tuple[int, int]) -> frozenset[tuple[str, ...]]:
+    """The route of every path any evaluation flies: the training routes (``seen``), the paper's
+    suites and the holdout suite of ``holdout = (count, seed)``. A generated curriculum never
+    trains on one of them."""
+    routes = {tuple(route) for route in training_routes()}
+    routes |= {entry.path.regions for name in suite_names() for entry in suite(name)}
+    routes |= {entry.path.regions for entry in holdout_suite(["en"], *holdout)}  # its routes: any languages
+    return frozenset(routes)
+
+
+def route_generator(settings: GenerateParams, holdout: tuple[int, int]) -> RouteGenerator:
+    """The generated curriculum's routes: through the regions the scripted pilot flies
+    (:data:`HOLDOUT_REGIONS`), none an evaluation route."""
+    return RouteGenerator(
+        excluded=evaluation_routes(holdout),
+        regions=HOLDOUT_REGIONS,
+        min_waypoints=settings.min_waypoints,
+        max_waypoints=settings.max_waypoints,
+    )
 
 
 def title(name: str) -> str:

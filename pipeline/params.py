@@ -15,6 +15,7 @@ from typing import Any
 import yaml
 
 from pipeline.lexicon import InstructionError, default_lexicon
+from pipeline.routes import MAX_WAYPOINTS, MIN_WAYPOINTS
 from pipeline.suites import suite_names
 
 PARAMS_FILE = "params.yaml"
@@ -108,6 +109,18 @@ class TrainingParams:
     landing_shaping: float = 0.0
     """Training reward only: once the pad is the target, this much per world unit of the final
     approach's distance from the pad's center line (``pipeline.shaping``); 0: no such term."""
+    part_way: float = 0.0
+    """Share of training episodes that start part way along their path, at a random waypoint
+    between the first and the last, in its region (``pipeline.env``); 0: all start at top center."""
+
+
+@dataclass(frozen=True)
+class GenerateParams:
+    """A curriculum's ``generate`` section: each training episode flies a freshly drawn route."""
+
+    min_waypoints: int
+    max_waypoints: int
+    """Route length, the start and the landing included (``pipeline.routes``: 3 to 8)."""
 
 
 @dataclass(frozen=True)
@@ -141,6 +154,8 @@ class Params:
     algo: str
     curricula: dict[str, tuple[str, ...]]
     """Curriculum name -> the languages its training paths are written in."""
+    generated: dict[str, GenerateParams]
+    """Curriculum name -> its route generator, for the curricula that draw their training routes."""
     algos: dict[str, AlgoParams]
     training: TrainingParams
     evaluate: EvaluateParams
@@ -232,9 +247,19 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     curricula_section = document.get("curricula")
     if not isinstance(curricula_section, Mapping) or not curricula_section:
         raise ParamsError(f"{PARAMS_FILE}: 'curricula' must map curriculum names to {{languages: [...]}}")
-    curricula = {}
+    curricula, generated = {}, {}
     for name in curricula_section:
-        languages_of = _Section(curricula_section, str(name), ("languages",)).strings("languages")
+        entry = _Section(curricula_section, str(name), ("languages", "generate"))
+        languages_of = entry.strings("languages")
+        if "generate" in entry.values:
+            generate = _Section(
+                {f"curricula.{name}.generate": entry.get("generate")},
+                f"curricula.{name}.generate",
+                ("min_waypoints", "max_waypoints"),
+            )
+            low = generate.integer("min_waypoints", MIN_WAYPOINTS, MAX_WAYPOINTS)
+            high = generate.integer("max_waypoints", low, MAX_WAYPOINTS)
+            generated[str(name)] = GenerateParams(min_waypoints=low, max_waypoints=high)
         unknown = [code for code in languages_of if code not in lexicon.languages]
         if unknown:
             raise ParamsError(
@@ -244,8 +269,13 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         curricula[str(name)] = languages_of
     algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
     training = _Section(
-        document, "training", ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping")
+        document,
+        "training",
+        ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping", "part_way"),
     )
+    part_way = training.number("part_way") if "part_way" in training.values else 0.0
+    if part_way > 1:
+        raise ParamsError(f"{PARAMS_FILE}: 'training.part_way' is a share of episodes in [0, 1], not {part_way}")
 
     evaluate = _Section(document, "evaluate", ("episodes", "ablation_episodes", "holdout", "suites"))
     holdout = _Section({"evaluate.holdout": evaluate.get("holdout")}, "evaluate.holdout", ("paths", "episodes", "seed"))
@@ -306,6 +336,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         ),
         algo=algo,
         curricula=curricula,
+        generated=generated,
         algos=algos,
         training=TrainingParams(
             eval_every=training.integer("eval_every", 1),
@@ -313,6 +344,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             checkpoint_every=training.integer("checkpoint_every", 1),
             shaping=training.number("shaping"),
             landing_shaping=training.number("landing_shaping"),
+            part_way=part_way,
         ),
         evaluate=EvaluateParams(
             episodes=episodes,

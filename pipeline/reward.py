@@ -52,11 +52,16 @@ class PathProgress:
     The first waypoint (top center, where the lander starts) counts as reached from the start. A
     waypoint is reached when the lander's position is inside its region while it is the target;
     the target is then the next waypoint. After the last waypoint the target stays the last one.
+
+    ``start``: the waypoint the episode starts at (training may start part way along a path, in
+    that waypoint's region); it and those before it count as reached.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, start: int = 0) -> None:
+        if not 0 <= start < len(path) - 1:
+            raise ValueError(f"start must be a waypoint before the last, in [0, {len(path) - 2}], not {start}")
         self.path = path
-        self.reached = 1
+        self.reached = start + 1
         self._waypoints = path.waypoints
         self._final = len(path) - 1
         # Reference points: each region's center, but the pad for the final waypoint.
@@ -157,8 +162,8 @@ class PaperReward:
     early_landing_paid: bool = False
     landed_steps: int = 0
 
-    def reset(self, path: Path, state: LanderState) -> None:
-        self.progress = PathProgress(path)
+    def reset(self, path: Path, state: LanderState, start: int = 0) -> None:
+        self.progress = PathProgress(path, start)
         self.previous = state
         self.early_landing_paid = False
         self.landed_steps = 0

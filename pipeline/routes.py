@@ -11,6 +11,7 @@ could keep to it (see faithful success, ``pipeline.evaluation``).
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -111,3 +112,21 @@ def draw_routes(
             plain += 1
         chosen.append(route)
     raise ValueError(f"could not draw {count} distinct new routes (there are not that many)")
+
+
+@dataclass(frozen=True)
+class RouteGenerator:
+    """A fresh valid route for each training episode (the ``generated`` curriculum), through
+    ``regions`` only and never one of ``excluded`` (the evaluation suites' routes)."""
+
+    excluded: frozenset[Route]
+    regions: tuple[str, ...] = REGIONS
+    min_waypoints: int = MIN_WAYPOINTS
+    max_waypoints: int = MAX_WAYPOINTS
+
+    def draw(self, rng: np.random.Generator) -> Route:
+        for _ in range(10_000):
+            route = random_route(rng, self.min_waypoints, self.max_waypoints, self.regions)
+            if route not in self.excluded:
+                return route
+        raise ValueError("every route the generator can draw is excluded")

@@ -6,8 +6,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.env import GuidedLunarLander
+from pipeline.evaluation import HOLDOUT_REGIONS
 from pipeline.lexicon import InstructionError
-from pipeline.regions import WORLD_H
+from pipeline.regions import WORLD_H, region_center
+from pipeline.routes import RouteGenerator
 from pipeline.suites import training_paths
 
 INFO_KEYS = {
@@ -141,3 +143,54 @@ def test_free_fall_onto_the_pad_before_the_path_is_done_pays_minus_20_then_crash
     assert terminated and terms[-1]["crash"] == -100.0 and not info["is_success"]
     assert [t["early_landing"] for t in terms].count(-20.0) == 1  # the legs touch first, paid once
     assert sum(t["legs"] for t in terms) == 0.0
+
+
+def test_an_episode_can_start_part_way_along_its_path():
+    env = gym.make("GuidedLunarLander-v0")
+    path = "top center, top left, middle left, middle center, bottom center"
+    _, info = env.reset(seed=0, options={"instruction": path, "start": 2})
+    assert info["waypoints_reached"] == 3 and info["target_region"] == "middle center"
+    assert info["region"] == "middle left"  # placed in the start waypoint's region
+    x, y = env.unwrapped.lander.position
+    assert (x, y) == pytest.approx(region_center("middle left"), abs=0.3)
+    lander = env.unwrapped
+    legs = [np.subtract(leg.position, lander.lander.position) for leg in lander.legs]
+    for _ in range(10):  # legs stay on their joints: the lander falls as usual
+        _, _, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
+        assert not terminated
+    for leg, before in zip(lander.legs, legs, strict=True):
+        assert np.subtract(leg.position, lander.lander.position) == pytest.approx(before, abs=0.3)
+    for bad in (0.5, True):
+        with pytest.raises(TypeError, match="waypoint index"):
+            env.reset(seed=0, options={"instruction": path, "start": bad})
+    with pytest.raises(ValueError, match="not a waypoint before the last"):
+        env.reset(seed=0, options={"instruction": path, "start": 4})
+
+
+def test_part_way_starts_that_share_of_episodes_at_a_later_waypoint():
+    always = gym.make("GuidedLunarLander-v0", languages=["te"], part_way=1.0)
+    never = gym.make("GuidedLunarLander-v0", languages=["te"])
+    starts = [always.reset(seed=s)[1]["waypoints_reached"] for s in range(40)]
+    assert all(reached >= 2 for reached in starts) and len(set(starts)) > 1
+    assert {never.reset(seed=s)[1]["waypoints_reached"] for s in range(40)} == {1}
+    with pytest.raises(ValueError, match="part_way"):
+        gym.make("GuidedLunarLander-v0", part_way=1.5)
+
+
+def test_part_way_zero_leaves_the_episodes_as_they_were():
+    plain = gym.make("GuidedLunarLander-v0", languages=["te"])
+    zero = gym.make("GuidedLunarLander-v0", languages=["te"], part_way=0.0)
+    for seed in range(5):
+        first, info = plain.reset(seed=seed)
+        second, other = zero.reset(seed=seed)
+        np.testing.assert_array_equal(first, second)
+        assert info["path"] == other["path"]
+
+
+def test_a_generator_draws_a_new_route_and_languages_each_episode():
+    generator = RouteGenerator(excluded=frozenset(), regions=HOLDOUT_REGIONS)
+    env = gym.make("GuidedLunarLander-v0", generator=generator)
+    infos = [env.reset(seed=s)[1] for s in range(20)]
+    assert len({info["path"] for info in infos}) == 20
+    languages = {w.language for s in range(20) for w in (env.reset(seed=s), env.unwrapped.path)[1].waypoints}
+    assert languages == {"en", "te", "ta", "ml"}

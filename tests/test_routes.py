@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
+from pipeline.evaluation import HOLDOUT_REGIONS
 from pipeline.regions import REGIONS
 from pipeline.routes import (
+    RouteGenerator,
     draw_routes,
     flies_upward,
     is_demanding,
@@ -45,3 +47,30 @@ def test_drawn_routes_are_distinct_new_and_half_demanding():
     assert draw_routes(40, seed=3, excluded=excluded) == routes
     with pytest.raises(ValueError, match="could not draw"):
         draw_routes(10, seed=0, regions=["top center", "middle center", "bottom center"])
+
+
+def test_the_generated_curriculum_never_draws_an_evaluation_route():
+    from pipeline.evaluation import HOLDOUT, curriculum_suites, evaluation_routes, route_generator
+    from pipeline.params import GenerateParams
+    from pipeline.suites import suite_names
+
+    holdout = (50, 2024)
+    excluded = evaluation_routes(holdout)
+    suites = curriculum_suites(["en", "te", "ta", "ml"], suite_names(), holdout=holdout)
+    flown = {entry.path.regions for entries in suites.values() for entry in entries}
+    assert flown <= excluded and len(suites[HOLDOUT]) == 50
+    generator = route_generator(GenerateParams(min_waypoints=3, max_waypoints=8), holdout)
+    rng = np.random.default_rng(0)
+    drawn = {generator.draw(rng) for _ in range(3000)}
+    assert not drawn & excluded
+    assert all(is_valid_route(route) and 3 <= len(route) <= 8 for route in drawn)
+    assert {region for route in drawn for region in route} == set(HOLDOUT_REGIONS)
+    assert any(route[1:-1].count("top center") for route in drawn)  # top center is a target after the start
+
+
+def test_a_generator_with_every_route_excluded_says_so():
+    rng = np.random.default_rng(0)
+    only = ("top center", "middle center", "bottom center")
+    generator = RouteGenerator(excluded=frozenset({only}), regions=only, min_waypoints=3, max_waypoints=3)
+    with pytest.raises(ValueError, match="every route the generator can draw is excluded"):
+        generator.draw(rng)

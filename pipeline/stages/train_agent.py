@@ -34,6 +34,7 @@ from pipeline.agents import (
     make_training_env,
     resume,
 )
+from pipeline.evaluation import route_generator
 from pipeline.guidance import Guidance
 from pipeline.machine import machine_description, use_torch_threads
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
@@ -60,8 +61,20 @@ def main(argv: list[str] | None = None) -> None:
 
     training = params.training
     gamma = discount(params.algo, settings)
+    generator = None
+    if curriculum in params.generated:
+        holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
+        generator = route_generator(params.generated[curriculum], holdout)
     env = make_training_env(
-        languages, settings.n_envs, guidance, params.seed, training.shaping, training.landing_shaping, gamma
+        languages,
+        settings.n_envs,
+        guidance,
+        params.seed,
+        training.shaping,
+        training.landing_shaping,
+        gamma,
+        generator,
+        training.part_way,
     )
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
@@ -71,6 +84,8 @@ def main(argv: list[str] | None = None) -> None:
         "shaping": training.shaping,
         "landing_shaping": training.landing_shaping,
         "shaping_gamma": gamma,
+        "part_way": training.part_way,
+        "generated": asdict(params.generated[curriculum]) if generator else None,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }

@@ -44,9 +44,9 @@ encoders:
 # --- RL agents (stage train_agent, a matrix over the curricula) ---
 algo: sac                # sac, ppo or ddpg: `dvc exp run -S algo=ppo`
 
-curricula:               # the paper's two experiments
-  telugu: {languages: [te]}              # the 9 Telugu training paths
-  multi: {languages: [en, te, ta, ml]}   # the 36 paths in four languages
+curricula:               # the paper's two experiments (a curriculum with `generate: {min_waypoints: 3,
+  telugu: {languages: [te]}              # max_waypoints: 8}` draws a new route every episode instead:
+  multi: {languages: [en, te, ta, ml]}   # README, "The generated curriculum")
 
 training:
   eval_every: 10000      # env steps between evaluations on the curriculum's paths
@@ -54,12 +54,13 @@ training:
   checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
   shaping: 10.0          # training reward only: + this much per world unit flown along the path (0: paper reward)
   landing_shaping: 20    # training reward only: + this much per world unit the final approach nears the pad's center line
+  part_way: 0.0          # share of training episodes that start at a random later waypoint of their path
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the backend's class as keyword arguments). Steps are sized for the 2-core machine; the
 # paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
 sac:
-  steps: {telugu: 150000, multi: 200000}  # the 200k/250k run: 100% training-path success by 110k / 100k
+  steps: {telugu: 150000, multi: 200000}
   n_envs: 4                 # frames embedded in one batch; one update per env step all the same
   backend: sbx              # sbx (JAX, ~1.7x faster here) or sb3 (PyTorch): the same algorithm
   net_arch: [256, 256]      # Zoo: [400, 300]

@@ -34,6 +34,7 @@ from pipeline.agents import (
     make_training_env,
     resume,
 )
+from pipeline.evaluation import route_generator
 from pipeline.guidance import Guidance
 from pipeline.machine import machine_description, use_torch_threads
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
@@ -60,6 +61,10 @@ def main(argv: list[str] | None = None) -> None:
 
     training = params.training
     gamma = discount(params.algo, settings)
+    generator = None
+    if curriculum in params.generated:
+        holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
+        generator = route_generator(params.generated[curriculum], holdout)
     env = make_training_env(
         languages,
         settings.n_envs,
@@ -69,6 +74,8 @@ def main(argv: list[str] | None = None) -> None:
         training.landing_shaping,
         gamma,
         training.shaping_form,
+        generator,
+        training.part_way,
     )
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
@@ -79,6 +86,8 @@ def main(argv: list[str] | None = None) -> None:
         "landing_shaping": training.landing_shaping,
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
+        "part_way": training.part_way,
+        "generated": asdict(params.generated[curriculum]) if generator else None,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }

@@ -250,7 +250,7 @@ def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_p
     (project / "params.yaml").write_text(yaml.safe_dump(changed, allow_unicode=True), encoding="utf-8")
     try:
         assert "up to date" in dvc("status", "train_agent@telugu", "train_agent@multi", cwd=project)
-        sac = with_overrides(tiny_params_document, {"sac": {"n_envs": 2}})
+        sac = with_overrides(tiny_params_document, {"sac": {"n_envs": 1}})
         (project / "params.yaml").write_text(yaml.safe_dump(sac, allow_unicode=True), encoding="utf-8")
         assert "modified:           sac" in dvc("status", "train_agent@telugu", cwd=project)
     finally:

@@ -79,6 +79,7 @@ sac:
 ppo:
   steps: {telugu: 500000, multi: 500000}
   n_envs: 16
+  backend: sb3
   net_arch: [64, 64]
   hyperparameters:
     n_steps: 1024
@@ -91,6 +92,7 @@ ppo:
 ddpg:
   steps: {telugu: 200000, multi: 250000}
   n_envs: 1
+  backend: sb3
   net_arch: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
   hyperparameters:

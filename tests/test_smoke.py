@@ -258,10 +258,12 @@ def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_p
 
 
 def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project):
-    """Last in this module: the experiment leaves its results in the workspace."""
-    output = dvc("exp", "run", "-S", "algo=ppo", cwd=project)
-    assert "Running stage 'train_agent@telugu'" in output and "Running stage 'train_agent@multi'" in output
-    assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
-    for curriculum in ("telugu", "multi"):
-        record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
-        assert record["algo"] == "ppo"
+    """Last in this module: the experiments leave their results in the workspace. Every algorithm
+    trains through the real stage: SAC (SBX) above, PPO (SB3) and DDPG (SBX) here."""
+    for algo, backend in (("ppo", "sb3"), ("ddpg", "sbx")):
+        output = dvc("exp", "run", "-S", f"algo={algo}", "-S", f"{algo}.backend={backend}", cwd=project)
+        assert "Running stage 'train_agent@telugu'" in output and "Running stage 'train_agent@multi'" in output
+        assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
+        for curriculum in ("telugu", "multi"):
+            record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
+            assert record["algo"] == algo and record["settings"]["backend"] == backend

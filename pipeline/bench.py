@@ -244,14 +244,6 @@ def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
     return {part: total / steps * 1e6 for part, total in zip(parts, totals, strict=True)}
 
 
-def _zero_padded(env: gym.Env, size: int) -> gym.Env:
-    """``env`` with its observations padded with zeros to ``size`` numbers: the guided input's
-    width at none of its cost, which separates SAC's cost of a wider input from the guidance's."""
-    pad = np.zeros(size - env.observation_space.shape[0], dtype=np.float32)
-    space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
-    return gym.wrappers.TransformObservation(env, lambda o: np.concatenate([o, pad]), space)
-
-
 SAC_LEARNING_STARTS = 200  # random steps before SAC's first gradient step, taken before timing
 PPO_ROLLOUT_STEPS = 64  # per env; PPO's learning cost per env step does not depend on it (n_epochs / batch_size)
 

@@ -4,8 +4,10 @@ stages:
   collect:
     cmd: python -m pipeline.stages.collect
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/collect.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/__init__.py
       - pipeline/env.py
       - pipeline/reward.py
@@ -34,8 +36,10 @@ stages:
   pairs:
     cmd: python -m pipeline.stages.pairs
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/pairs.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/lexicon.py
       - pipeline/regions.py
       - pipeline/routes.py
@@ -56,8 +60,10 @@ stages:
   data_report:
     cmd: python -m pipeline.stages.data_report
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/data_report.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/fonts.py
       - pipeline/lexicon.py
       - pipeline/params.py
@@ -79,8 +85,10 @@ stages:
   train_encoders:
     cmd: python -m pipeline.stages.train_encoders
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/train_encoders.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/machine.py
       - pipeline/encoders.py
       - pipeline/lexicon.py
@@ -110,8 +118,10 @@ stages:
   embedding_report:
     cmd: python -m pipeline.stages.embedding_report
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/embedding_report.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/machine.py
       - pipeline/encoders.py
       - pipeline/fonts.py
@@ -139,8 +149,10 @@ stages:
       curriculum: [telugu, multi]
     cmd: python -m pipeline.stages.train_agent ${item.curriculum}
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/train_agent.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/agents.py
       - pipeline/evaluation.py
       - pipeline/pilot.py
@@ -180,8 +192,10 @@ stages:
       curriculum: [telugu, multi]
     cmd: python -m pipeline.stages.evaluate ${item.curriculum}
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/evaluate.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/evaluation.py
       - pipeline/routes.py
       - pipeline/agents.py
@@ -216,9 +230,11 @@ stages:
   report:
     cmd: python -m pipeline.stages.report
     deps:
+      - pipeline/errors.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/report.py
       - pipeline/stages/evaluate.py
-      - pipeline/stages/paths.py
+      - pipeline/stages/outputs.py
       - pipeline/flight.py
       - pipeline/plots.py
       - pipeline/fonts.py

@@ -8,23 +8,31 @@ networks SBX's SAC trains about 1.7 times as fast on a CPU core (``python -m pip
 
 from __future__ import annotations
 
+import copy
 import inspect
 import json
+import pickle
+import random
 import shutil
+import sys
 from collections.abc import Sequence
-from pathlib import Path as FilePath
+from dataclasses import dataclass
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+import torch
 from stable_baselines3 import DDPG, PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.episodes import run_episode
+from pipeline.errors import PipelineError
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
 from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
@@ -33,8 +41,6 @@ from pipeline.shaping import ProgressShaping
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
 assert tuple(ALGORITHMS) == ALGOS
-# Set by this module, not by params: the rest of a class's keyword arguments may be given.
-RESERVED_HYPERPARAMETERS = {"policy", "env", "seed", "policy_kwargs", "action_noise", "verbose", "_init_setup_model"}
 EVAL_SEED_OFFSET = 10_000_000  # evaluation episodes use seeds from here: disjoint from training's
 
 
@@ -49,18 +55,6 @@ def algorithm(name: str, backend: str = "sb3") -> type[BaseAlgorithm]:
 
         return {"sac": sbx.SAC, "ppo": sbx.PPO, "ddpg": sbx.DDPG}[name]
     return ALGORITHMS[name]
-
-
-def check_hyperparameters(name: str, settings: AlgoParams) -> None:
-    """Every hyperparameter must be a keyword argument of the backend's class (and not one set here)."""
-    cls = algorithm(name, settings.backend)
-    allowed = set(inspect.signature(cls.__init__).parameters) - {"self", *RESERVED_HYPERPARAMETERS}
-    unknown = sorted(set(settings.hyperparameters) - allowed)
-    if unknown:
-        raise ParamsError(
-            f"{PARAMS_FILE}: '{name}.hyperparameters' has unknown {unknown}; allowed for {settings.backend} "
-            f"{cls.__name__}: {', '.join(sorted(allowed))}"
-        )
 
 
 def discount(name: str, settings: AlgoParams) -> float:
@@ -103,6 +97,38 @@ def make_guided_env(languages: Sequence[str], guidance: Guidance) -> gym.Env:
     return GuidedObservation(monitored_env(languages), guidance)
 
 
+class EpisodeRecorder(gym.Wrapper):
+    """Records how the current episode began (the reset's seed and options, or, unseeded, the env's
+    random generator state) and every action since, so that a fresh env is brought to the very same
+    state by :meth:`replay_episode`: the physics is deterministic. It is what lets a training that was
+    killed resume exactly (:class:`Checkpoint`)."""
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        self.recorded_episode: dict | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        generator = None if seed is not None else copy.deepcopy(self.unwrapped.np_random.bit_generator.state)
+        self.recorded_episode = {"seed": seed, "options": options, "generator": generator, "actions": []}
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        self.recorded_episode["actions"].append(np.array(action, copy=True))
+        return self.env.step(action)
+
+    def replay_episode(self, episode: dict | None) -> None:
+        """Reset as ``episode`` began and take its actions (a recorded episode, or None: no episode yet)."""
+        if episode is None:
+            return
+        if episode["generator"] is not None:
+            self.unwrapped.np_random.bit_generator.state = episode["generator"]
+        self.reset(seed=episode["seed"], options=episode["options"])
+        for action in episode["actions"]:
+            _, _, terminated, truncated, _ = self.step(action)
+            if terminated or truncated:
+                raise RuntimeError("a replayed episode ended early: the env is not deterministic")
+
+
 def make_training_env(
     languages: Sequence[str],
     n_envs: int,
@@ -119,7 +145,7 @@ def make_training_env(
 
     def make() -> gym.Env:
         env = monitored_env(languages, shaping, landing_shaping, gamma, shaping_form, generator, part_way)
-        return FrameObservation(env, guidance.phrase_index)
+        return EpisodeRecorder(FrameObservation(env, guidance.phrase_index))
 
     venv = DummyVecEnv([make] * n_envs)
     venv.seed(seed)
@@ -127,15 +153,15 @@ def make_training_env(
 
 
 def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm:
-    """A new model of algorithm ``name`` in the settings' backend, with the params' settings."""
-    check_hyperparameters(name, settings)
+    """A new model of algorithm ``name`` in the settings' backend, with the params' settings (their
+    hyperparameter names checked by ``pipeline.params`` against :data:`~pipeline.params.HYPERPARAMETERS`)."""
     extra = {}
     if settings.action_noise_sigma is not None:
         actions = env.action_space.shape[0]
         extra["action_noise"] = OrnsteinUhlenbeckActionNoise(
             mean=np.zeros(actions), sigma=settings.action_noise_sigma * np.ones(actions)
         )
-    return algorithm(name, settings.backend)(
+    model = algorithm(name, settings.backend)(
         "MlpPolicy",
         env,
         seed=seed,
@@ -144,6 +170,14 @@ def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm
         **extra,
         **settings.hyperparameters,
     )
+    return quiet(model)
+
+
+def quiet(model: BaseAlgorithm) -> BaseAlgorithm:
+    """Give ``model`` a logger with no outputs: SB3's default one makes an empty ``SB3-<date>`` folder in
+    the temp directory for every training, even with nothing to write."""
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def next_multiple(steps: int, every: int) -> int:
@@ -203,82 +237,178 @@ class GuidedEvalCallback(BaseCallback):
         if buffer:
             row["train/mean_reward"] = float(np.mean([e["r"] for e in buffer]))
             row["train/mean_length"] = float(np.mean([e["l"] for e in buffer]))
+        self._record(row)
+        return row
+
+    def restore(self, history: list[dict]) -> None:
+        """Take up the curve of a resumed run: its rows, logged again, before the new ones."""
+        for row in history:
+            self._record(row)
+
+    def _record(self, row: dict) -> None:
         self.history.append(row)
         if self.live is not None:
-            self.live.step = self.num_timesteps
+            self.live.step = row["step"]
             for key, value in row.items():
                 if key != "step":
                     self.live.log_metric(key, value)
             self.live.next_step()
-        return row
+
+
+def random_state(model: BaseAlgorithm) -> dict:
+    """Every random generator a training draws from outside its envs: Python's, NumPy's global (the
+    replay buffer's sampling), torch's (SB3's action sampling), the action space's (actions before
+    learning starts), SBX's key for the updates, and the action noise (DDPG's Ornstein-Uhlenbeck
+    process). Loading a model reseeds the generators from the run's seed and each ``learn`` resets
+    the noise, so a resumed run sets them back. (SBX's policy keeps its own keys, saved with it.)"""
+    return {
+        "python": random.getstate(),
+        "numpy": np.random.get_state(),
+        "torch": torch.get_rng_state(),
+        "action_space": copy.deepcopy(model.action_space.np_random.bit_generator.state),
+        "model_key": getattr(model, "key", None),
+        "action_noise": copy.deepcopy(model.action_noise),
+    }
+
+
+def set_random_state(model: BaseAlgorithm, state: dict) -> None:
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+    model.action_space.np_random.bit_generator.state = state["action_space"]
+    if state["model_key"] is not None:
+        model.key = state["model_key"]
+    model.action_noise = state["action_noise"]
+
+
+@dataclass
+class Resumed:
+    """A run taken up from a checkpoint: the model (its envs brought back to where they were), the
+    random generators' state to set when training starts, and the evaluation curve so far."""
+
+    model: BaseAlgorithm
+    random_state: dict
+    history: list[dict]
+    step: int
 
 
 class Checkpoint(BaseCallback):
-    """Saves the model (and the replay buffer of off-policy algorithms) every ``every`` env steps.
+    """Every ``every`` env steps, a checkpoint from which a killed run resumes exactly: it then ends
+    with the same weights, curve and evaluation as a run never stopped.
 
-    One checkpoint is kept, overwritten each time, with a record of the run it belongs to, so that
-    an interrupted stage resumes (:func:`resume`) and a finished one removes it (:meth:`clear`).
+    A checkpoint is a folder ``step-<n>`` holding the model, the replay buffer of off-policy
+    algorithms, the random generators' state, each env's episode so far (:class:`EpisodeRecorder`),
+    the evaluation ``history`` and a record of the run it belongs to. It is written under a
+    temporary name and renamed when complete, so a kill leaves either the whole checkpoint or none;
+    the last :attr:`KEEP` are kept, in case one is damaged later. A finished run removes them all
+    (:meth:`clear`). Pass a resumed run's ``random_state`` to set the generators as training starts.
     """
 
-    MODEL, BUFFER, RECORD = "checkpoint.zip", "replay_buffer.pkl", "checkpoint.json"
+    MODEL, BUFFER, STATE, RECORD = "checkpoint.zip", "replay_buffer.pkl", "state.pkl", "checkpoint.json"
+    KEEP = 2
 
-    def __init__(self, folder: FilePath, every: int, run: dict) -> None:
+    def __init__(
+        self,
+        folder: Path,
+        every: int,
+        run: dict,
+        history: list[dict] | None = None,
+        random_state: dict | None = None,
+    ) -> None:
         super().__init__()
-        self.folder, self.every, self.run = FilePath(folder), every, run
+        self.folder, self.every, self.run = Path(folder), every, run
+        self.history = history if history is not None else []
+        self._restore = random_state
         self._next = every
 
     def _on_training_start(self) -> None:
         self._next = next_multiple(self.num_timesteps, self.every)
+        if self._restore is not None:  # the last moment before the first step
+            set_random_state(self.model, self._restore)
+            self._restore = None
 
     def _on_step(self) -> bool:
         return True
 
-    def _on_rollout_end(self) -> None:
-        # At a rollout's end the replay buffer holds every transition so far (in _on_step it lacks
-        # the current one), so a resumed run continues exactly.
+    def _on_rollout_start(self) -> None:
+        # Between the previous rollout's update and the next env step: the model, its buffer and
+        # the envs agree, and nothing of the step in progress is lost.
         if self.num_timesteps >= self._next:
             self._next = next_multiple(self.num_timesteps, self.every)
             self.save()
 
     def save(self) -> None:
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.model.save(self.folder / self.MODEL)
+        name = f"step-{self.num_timesteps:012d}"
+        partial = self.folder / f".{name}.partial"
+        shutil.rmtree(partial, ignore_errors=True)
+        partial.mkdir(parents=True)
+        self.model.save(partial / self.MODEL)
         if hasattr(self.model, "save_replay_buffer"):
-            self.model.save_replay_buffer(self.folder / self.BUFFER)
+            self.model.save_replay_buffer(partial / self.BUFFER)
+        state = {
+            "random": random_state(self.model),
+            "episodes": self.model.get_env().get_attr("recorded_episode"),
+            "history": self.history,
+        }
+        with open(partial / self.STATE, "wb") as file:
+            pickle.dump(state, file)
         record = {**self.run, "steps": int(self.num_timesteps)}
-        (self.folder / self.RECORD).write_text(json.dumps(record, indent=2) + "\n")
+        (partial / self.RECORD).write_text(json.dumps(record, indent=2) + "\n")
+        partial.rename(self.folder / name)
+        for stale in [*checkpoint_folders(self.folder)[self.KEEP :], *self.folder.glob(".*.partial")]:
+            shutil.rmtree(stale, ignore_errors=True)
 
     def clear(self) -> None:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
-def resume(folder: FilePath, run: dict, name: str, backend: str, env) -> BaseAlgorithm | None:
-    """The checkpointed model in ``folder`` if it belongs to the same ``run`` (algo, settings, encoders)."""
-    folder = FilePath(folder)
-    record_file = folder / Checkpoint.RECORD
-    if not record_file.exists() or not (folder / Checkpoint.MODEL).exists():
-        return None
-    record = json.loads(record_file.read_text())
-    if {k: record.get(k) for k in run} != run:
-        return None
-    model = algorithm(name, backend).load(folder / Checkpoint.MODEL, env=env)
-    if hasattr(model, "load_replay_buffer") and (folder / Checkpoint.BUFFER).exists():
-        model.load_replay_buffer(folder / Checkpoint.BUFFER)
-    return model
+def checkpoint_folders(folder: Path) -> list[Path]:
+    """The complete checkpoints in ``folder``, newest first."""
+    return sorted(Path(folder).glob("step-*"), reverse=True)
+
+
+def resume(folder: Path, run: dict, name: str, backend: str, env) -> Resumed | None:
+    """The newest checkpoint in ``folder`` of the same ``run`` (everything that defines it), its envs
+    in ``env`` brought back to where they were; None if there is none. A checkpoint that fails to
+    load is reported and set aside (renamed ``damaged-step-<n>``) and the one before it is tried."""
+    for candidate in checkpoint_folders(folder):
+        try:
+            record = json.loads((candidate / Checkpoint.RECORD).read_text())
+            if {k: record.get(k) for k in run} != run:
+                continue  # another run's
+            model = quiet(algorithm(name, backend).load(candidate / Checkpoint.MODEL, env=env, force_reset=False))
+            if hasattr(model, "load_replay_buffer"):
+                model.load_replay_buffer(candidate / Checkpoint.BUFFER)
+            with open(candidate / Checkpoint.STATE, "rb") as file:
+                state = pickle.load(file)
+            for index, episode in enumerate(state["episodes"]):
+                env.env_method("replay_episode", episode, indices=[index])
+        except Exception as error:  # whatever is wrong with it, it must not block the stage
+            damaged = candidate.with_name(f"damaged-{candidate.name}")
+            shutil.rmtree(damaged, ignore_errors=True)
+            candidate.rename(damaged)
+            print(
+                f"train_agent: checkpoint {candidate} is damaged ({type(error).__name__}: {error}); "
+                f"set aside as {damaged.name}",
+                file=sys.stderr,
+            )
+            continue
+        return Resumed(model, state["random"], state["history"], int(model.num_timesteps))
+    return None
 
 
 MODEL_FILE = "model.zip"
 RECORD_FILE = "agent.json"
 
 
-class AgentNotFoundError(FileNotFoundError):
+class AgentNotFoundError(PipelineError, FileNotFoundError):
     """No trained agent where one was expected."""
 
 
-def agent_record(folder: FilePath) -> dict:
+def agent_record(folder: Path) -> dict:
     """The record (``agent.json``) of the trained agent in ``folder``; it fails, naming the stage
     that makes it, unless the folder holds both the record and the model."""
-    folder = FilePath(folder)
+    folder = Path(folder)
     model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
     if not model_file.exists() or not record_file.exists():
         raise AgentNotFoundError(
@@ -288,7 +418,7 @@ def agent_record(folder: FilePath) -> dict:
     return json.loads(record_file.read_text())
 
 
-def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, dict, Guidance]:
+def load_agent(folder: Path, encoder_dir: Path) -> tuple[BaseAlgorithm, dict, Guidance]:
     """A trained agent (``train_agent``'s output folder): the model, its record, and the guidance
     built from the very encoders it was trained with (checked by checksum).
 
@@ -299,5 +429,5 @@ def load_agent(folder: FilePath, encoder_dir: FilePath) -> tuple[BaseAlgorithm, 
     guidance = Guidance(encoder_dir, expected_checksum=record["encoder_checksum"])
     # Agents recorded before backends were a param are SB3's.
     backend = record.get("settings", {}).get("backend", "sb3")
-    model = algorithm(record["algo"], backend).load(FilePath(folder) / MODEL_FILE, device="cpu")
+    model = algorithm(record["algo"], backend).load(Path(folder) / MODEL_FILE, device="cpu")
     return model, record, guidance

@@ -16,6 +16,7 @@ from collections.abc import Iterator
 import numpy as np
 from scipy.stats import bootstrap
 
+from pipeline.errors import PipelineError
 from pipeline.evaluation import ABLATIONS, ABLATIONS_DIR, AGENT, PILOT, title
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
@@ -24,7 +25,7 @@ from pipeline.suites import SEEN, seen_suite, suite, suite_names
 METRICS_PREFIX = "reports/eval/"
 
 
-class CompareError(RuntimeError):
+class CompareError(PipelineError, RuntimeError):
     """The experiments document is not what ``dvc exp show --json`` writes, or has no evaluations."""
 
 

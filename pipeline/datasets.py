@@ -7,13 +7,16 @@ outdated file gets an error that says what to rerun.
 
 from __future__ import annotations
 
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from pipeline.errors import PipelineError
+from pipeline.params import SPLITS
 
 FRAMES_SCHEMA = pa.schema(
     [
@@ -53,23 +56,23 @@ PAIRS_SCHEMA = pa.schema(
 )
 
 
-class DatasetError(RuntimeError):
+class DatasetError(PipelineError, RuntimeError):
     """A pipeline table is missing, unreadable or not what its stage writes."""
 
 
-def write_table(table: pa.Table, path: str | FilePath, schema: pa.Schema) -> None:
+def write_table(table: pa.Table, path: str | Path, schema: pa.Schema) -> None:
     """Write ``table`` (cast to ``schema``) as Parquet, deterministically."""
-    path = FilePath(path)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(table.select(schema.names).cast(schema), path, compression="zstd", write_statistics=False)
 
 
-def read_table(path: str | FilePath, schema: pa.Schema, made_by: str) -> pa.Table:
+def read_table(path: str | Path, schema: pa.Schema, made_by: str) -> pa.Table:
     """Read a Parquet table and check it against ``schema``.
 
     :param made_by: the DVC stage that writes the file, named in errors ("run `dvc repro <stage>`").
     """
-    path = FilePath(path)
+    path = Path(path)
     hint = f"it is made by the '{made_by}' stage: run `dvc repro {made_by}`"
     if not path.exists():
         raise DatasetError(f"{path} does not exist; {hint}")
@@ -84,7 +87,27 @@ def read_table(path: str | FilePath, schema: pa.Schema, made_by: str) -> pa.Tabl
     return table
 
 
-def load_frames(frames: pd.DataFrame, raw_dir: FilePath) -> np.ndarray:
+def check_pairs(pairs: pd.DataFrame, frames: pd.DataFrame) -> pd.DataFrame:
+    """``pairs`` (a pair table) if its values are what the ``pairs`` stage writes for ``frames``:
+    splits among ``SPLITS``, labels 1 or -1, frame ids of the frames table; else a DatasetError."""
+    hint = "it is made by the 'pairs' stage: run `dvc repro pairs`"
+    problems = []
+    splits = sorted(set(pairs.split) - set(SPLITS))
+    if splits:
+        problems.append(f"unknown split values {splits} (valid: {', '.join(SPLITS)})")
+    labels = sorted(set(pairs.label.tolist()) - {1, -1})
+    if labels:
+        problems.append(f"labels {labels} (valid: 1, -1)")
+    strangers = sorted(set(pairs.frame_id.tolist()) - set(frames.frame_id.tolist()))
+    if strangers:
+        shown = ", ".join(map(str, strangers[:5])) + (", ..." if len(strangers) > 5 else "")
+        problems.append(f"{len(strangers)} frame ids not in the frames table ({shown})")
+    if problems:
+        raise DatasetError(f"the pair table has {'; '.join(problems)}; {hint}")
+    return pairs
+
+
+def load_frames(frames: pd.DataFrame, raw_dir: Path) -> np.ndarray:
     """Decode the PNG frames listed in a frames index, as RGB ``uint8``."""
     images = np.empty((len(frames), 200, 300, 3), dtype=np.uint8)
     for row, file in enumerate(frames.file):

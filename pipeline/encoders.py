@@ -21,7 +21,7 @@ import hashlib
 import json
 from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -164,8 +164,8 @@ class BimodalEncoder(nn.Module):
         """Image embeddings of ``uint8`` frames ``(batch, 200, 300, 3)`` as a float32 array."""
         return self.image(np.ascontiguousarray(frames)).numpy().astype(np.float32)
 
-    def save(self, folder: str | FilePath) -> None:
-        folder = FilePath(folder)
+    def save(self, folder: str | Path) -> None:
+        folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         torch.save(self.state_dict(), folder / WEIGHTS_FILE)
         (folder / VOCABULARY_FILE).write_text(
@@ -174,8 +174,8 @@ class BimodalEncoder(nn.Module):
         (folder / CONFIG_FILE).write_text(json.dumps(asdict(self.config), indent=2) + "\n", encoding="utf-8")
 
     @classmethod
-    def load(cls, folder: str | FilePath) -> BimodalEncoder:
-        folder = FilePath(folder)
+    def load(cls, folder: str | Path) -> BimodalEncoder:
+        folder = Path(folder)
         missing = [n for n in (WEIGHTS_FILE, VOCABULARY_FILE, CONFIG_FILE) if not (folder / n).exists()]
         if missing:
             raise FileNotFoundError(
@@ -189,9 +189,9 @@ class BimodalEncoder(nn.Module):
         return model.eval()
 
 
-def checksum(folder: str | FilePath) -> str:
+def checksum(folder: str | Path) -> str:
     """SHA-256 over the saved files of an encoder folder (what an agent records it was trained with)."""
     digest = hashlib.sha256()
     for name in (CONFIG_FILE, VOCABULARY_FILE, WEIGHTS_FILE):
-        digest.update((FilePath(folder) / name).read_bytes())
+        digest.update((Path(folder) / name).read_bytes())
     return digest.hexdigest()

@@ -8,7 +8,7 @@ import numpy as np
 from gymnasium.envs.box2d.lunar_lander import FPS, LunarLander
 from gymnasium.utils import EzPickle
 
-from pipeline.lexicon import Lexicon, Path, default_lexicon
+from pipeline.lexicon import Instruction, Lexicon, default_lexicon
 from pipeline.regions import LANDED_Y, REGION_H, WORLD_H, WORLD_W, region_center
 from pipeline.render import FrameRenderer
 from pipeline.reward import LanderState, PaperReward
@@ -18,7 +18,7 @@ from pipeline.suites import PAPER_LANGUAGES, training_paths
 TOP_MARGIN = REGION_H / 2  # the lander may rise this far above the screen before it counts as out
 PARTICLE_AGEING = 0.15  # life an engine particle loses per step (Gymnasium ages them in render())
 
-PathSpec = str | Path | Sequence[str]
+PathSpec = str | Instruction | Sequence[str]
 
 
 class GuidedLunarLander(LunarLander):
@@ -36,7 +36,7 @@ class GuidedLunarLander(LunarLander):
     ## Paths
     ``paths`` is the catalogue ``reset`` draws from, uniformly at random. Each entry is an
     instruction string (``"top center, మధ్య కేంద్రం, கீழ் மையம்"``), a parsed
-    :class:`~pipeline.lexicon.Path`, or a route of canonical region names that is written in each
+    :class:`~pipeline.lexicon.Instruction`, or a route of canonical region names that is written in each
     of ``languages``. By default the catalogue is the paper's 9 training routes written in each of
     ``languages`` (default: ``en, te, ta, ml``, 36 paths). ``reset(options={"instruction": ...})``
     flies the given instruction instead. Instructions are checked when given, before any physics
@@ -146,16 +146,20 @@ class GuidedLunarLander(LunarLander):
             self.paths = [p for spec in paths for p in self._as_paths(spec)]
             if not self.paths:
                 raise ValueError("paths is empty: give at least one path, or None for the training paths")
-        self.path: Path | None = None
+        self.path: Instruction | None = None
         self.reward_fn = PaperReward()
         self._episode_started = False
         self._renderer = FrameRenderer()
 
-    def _as_paths(self, spec: PathSpec) -> list[Path]:
-        if isinstance(spec, Path):
+    def _as_paths(self, spec: PathSpec) -> list[Instruction]:
+        if isinstance(spec, Instruction):
             return [self.lexicon.path(spec.waypoints)]
         if isinstance(spec, str):
             return [self.lexicon.parse(spec)]
+        if isinstance(spec, bytes | bytearray) or not isinstance(spec, Sequence):
+            raise TypeError(
+                f"an instruction is a str, an Instruction or a sequence of region names, not {type(spec).__name__}"
+            )
         return [self.lexicon.make_path(list(spec), lang) for lang in self.languages]
 
     @property

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 import numpy as np
 
-from pipeline.lexicon import Path
+from pipeline.lexicon import Instruction
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -39,7 +39,7 @@ def run_episode(
     env: gym.Env,
     policy: Policy,
     seed: int | None = None,
-    instruction: str | Path | None = None,
+    instruction: str | Instruction | None = None,
     record_trajectory: bool = False,
     on_step: Callable[[dict], None] | None = None,
 ) -> EpisodeResult:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw
@@ -17,7 +17,7 @@ from PIL import Image, ImageDraw
 from pipeline.agents import make_guided_env
 from pipeline.episodes import EpisodeResult, run_episode
 from pipeline.fonts import font_for
-from pipeline.lexicon import Path, Waypoint
+from pipeline.lexicon import Instruction, Waypoint
 
 GIF_EVERY = 3  # env steps per GIF frame: 50 FPS / 3, played at 60 ms a frame, is real time
 GIF_FRAME_MS = 1000 * GIF_EVERY // 50
@@ -53,7 +53,7 @@ class Flight:
 def fly(
     model,
     guidance,
-    path: Path,
+    path: Instruction,
     seed: int | None = None,
     record_frames: bool = False,
     on_waypoint: Callable[[int, Waypoint], None] | None = None,
@@ -90,7 +90,7 @@ def fly(
     return Flight(result, reached, frames)
 
 
-def _caption_lines(path: Path, width: int) -> list[list[tuple[str, str, int]]]:
+def _caption_lines(path: Instruction, width: int) -> list[list[tuple[str, str, int]]]:
     """The instruction laid out in lines of ``(text, language, waypoint index)`` that fit ``width``."""
     lines: list[list[tuple[str, str, int]]] = [[]]
     used = 0
@@ -106,7 +106,7 @@ def _caption_lines(path: Path, width: int) -> list[list[tuple[str, str, int]]]:
     return lines
 
 
-def flight_images(flight: Flight, path: Path, title: str = "") -> list[Image.Image]:
+def flight_images(flight: Flight, path: Instruction, title: str = "") -> list[Image.Image]:
     """The flight's frames with the instruction (and ``title``) drawn under each."""
     if not flight.frames:
         raise ValueError("the flight has no frames: fly it with record_frames=True")
@@ -137,7 +137,7 @@ def flight_images(flight: Flight, path: Path, title: str = "") -> list[Image.Ima
     return images
 
 
-def write_gif(images: list[Image.Image], file: str | FilePath) -> None:
+def write_gif(images: list[Image.Image], file: str | Path) -> None:
     """An endlessly looping GIF that plays the frames in real time (one palette for all frames)."""
     palette = images[len(images) // 2].quantize(colors=64, method=Image.Quantize.MEDIANCUT)
     frames = [image.quantize(palette=palette, dither=Image.Dither.NONE) for image in images]

@@ -8,21 +8,22 @@ install what is missing.
 from __future__ import annotations
 
 from functools import cache
-from pathlib import Path as FilePath
+from pathlib import Path
 
 from PIL import ImageFont, features
 
+from pipeline.errors import PipelineError
 from pipeline.lexicon import Lexicon, default_lexicon
 
-FONT_DIRS = (FilePath("/usr/share/fonts/truetype/noto"), FilePath("/usr/share/fonts/noto"))
+FONT_DIRS = (Path("/usr/share/fonts/truetype/noto"), Path("/usr/share/fonts/noto"))
 INSTALL_HINT = "install Debian's fonts-noto-core (`apt-get install fonts-noto-core`; .ci/setup does it)"
 
 
-class FontError(RuntimeError):
+class FontError(PipelineError, RuntimeError):
     """A font or the text layout engine needed to draw a script is missing."""
 
 
-def font_file(script: str) -> FilePath:
+def font_file(script: str) -> Path:
     """The Noto Sans font file for ``script`` (the lexicon's script names: Latin, Telugu, ...)."""
     name = "NotoSans-Regular.ttf" if script == "Latin" else f"NotoSans{script}-Regular.ttf"
     for folder in FONT_DIRS:

@@ -16,7 +16,7 @@ Text embeddings are computed once per phrase (every phrase of the lexicon, at st
 
 from __future__ import annotations
 
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -24,6 +24,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from pipeline.encoders import BimodalEncoder, checksum
+from pipeline.errors import PipelineError
 from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.regions import REGIONS
 from pipeline.render import FRAME_SHAPE
@@ -31,7 +32,7 @@ from pipeline.render import FRAME_SHAPE
 SENSORS = 8
 
 
-class EncoderMismatchError(ValueError):
+class EncoderMismatchError(PipelineError, ValueError):
     """The encoders on disk are not the ones the agent was configured (or trained) with."""
 
 
@@ -45,12 +46,12 @@ class Guidance:
 
     def __init__(
         self,
-        encoder_dir: str | FilePath,
+        encoder_dir: str | Path,
         expected_embedding_dim: int | None = None,
         expected_checksum: str | None = None,
         lexicon: Lexicon | None = None,
     ) -> None:
-        self.encoder_dir = FilePath(encoder_dir)
+        self.encoder_dir = Path(encoder_dir)
         self.model = BimodalEncoder.load(self.encoder_dir)
         self.checksum = checksum(self.encoder_dir)
         dim = self.model.config.embedding_dim

@@ -9,6 +9,9 @@ Normalization, applied to instructions and to the lexicon alike:
 * Unicode NFC, so precomposed and decomposed spellings compare equal;
 * Malayalam chillu letters written the pre-Unicode-5.1 way (consonant + virama + ZWJ) become the
   atomic chillu code points the lexicon uses;
+* invisible format characters that some keyboards insert and that do not change how a phrase reads
+  (zero-width non-joiner, zero-width joiner outside a chillu, zero-width space, word joiner, byte
+  order mark) are removed;
 * case folding (only Latin text has case among the lexicon's scripts);
 * runs of whitespace collapse to one space, and the ends are stripped.
 """
@@ -22,14 +25,18 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cache, cached_property
 from importlib import resources
-from pathlib import Path as FilePath
+from pathlib import Path
 
+from pipeline.errors import PipelineError
 from pipeline.regions import GOAL_REGION, REGIONS, START_REGION
 
 WAYPOINT_SEPARATOR = ","
+# Written between waypoints by mistake: an unknown waypoint holding one gets a hint to use commas.
+OTHER_SEPARATORS = (";", "|", "/", "→", "->", "、", "،", "，", "；")
 CLOSEST_MATCHES = 3  # how many valid phrases an unknown-phrase error suggests
 
 _ZWJ = "\u200d"
+_INVISIBLE = dict.fromkeys(map(ord, "\u200b\u200c\u200d\u2060\ufeff"))  # ZWSP, ZWNJ, ZWJ, WJ, BOM
 _VIRAMA_ML = "\u0d4d"
 # Atomic chillu letters and the consonant each one is the dead form of (Unicode 5.1, table 9-17).
 _CHILLU_OF_CONSONANT = {
@@ -42,17 +49,29 @@ _CHILLU_OF_CONSONANT = {
 }
 
 
-class InstructionError(ValueError):
+class InstructionError(PipelineError, ValueError):
     """An instruction that does not describe a valid path; the message says what to fix."""
 
 
 def normalize(text: str) -> str:
     """Return ``text`` in the canonical form the lexicon is compared in (see module docstring)."""
+    if not isinstance(text, str):
+        raise TypeError(f"an instruction is text (str), not {type(text).__name__}")
     text = unicodedata.normalize("NFC", text)
     if _ZWJ in text:
         for consonant, chillu in _CHILLU_OF_CONSONANT.items():
             text = text.replace(consonant + _VIRAMA_ML + _ZWJ, chillu)
+    text = unicodedata.normalize("NFC", text.translate(_INVISIBLE))
     return " ".join(text.casefold().split())
+
+
+def scripts_of(text: str) -> set[str]:
+    """The writing systems of the letters in ``text``, by their Unicode names ("Latin", "Kannada")."""
+    return {
+        unicodedata.name(ch, "UNKNOWN").split()[0].title()
+        for ch in text
+        if ch.isalpha() or unicodedata.category(ch).startswith("M")
+    }
 
 
 @dataclass(frozen=True)
@@ -68,7 +87,7 @@ class Waypoint:
 
 
 @dataclass(frozen=True)
-class Path:
+class Instruction:
     """A parsed instruction: the waypoints the lander must pass through, in order."""
 
     waypoints: tuple[Waypoint, ...]
@@ -94,7 +113,7 @@ class Path:
 
 
 class Lexicon:
-    """Region phrases per language and the parser from instructions to :class:`Path`.
+    """Region phrases per language and the parser from instructions to :class:`Instruction`.
 
     :param data: the lexicon document (the structure of ``data/lexicon.json``).
     """
@@ -125,7 +144,7 @@ class Lexicon:
                 self._lookup.setdefault(phrase, (region, code))
 
     @classmethod
-    def from_file(cls, path: str | FilePath) -> Lexicon:
+    def from_file(cls, path: str | Path) -> Lexicon:
         with open(path, encoding="utf-8") as f:
             return cls(json.load(f))
 
@@ -166,6 +185,18 @@ class Lexicon:
         """Look up one waypoint phrase; an unknown phrase names the closest valid ones."""
         phrase = normalize(text)
         if phrase not in self._lookup:
+            separator = next((sep for sep in OTHER_SEPARATORS if sep in phrase), None)
+            if separator is not None:
+                raise InstructionError(
+                    f"unknown waypoint {text.strip()!r}: separate waypoints with commas, not {separator!r}"
+                )
+            foreign = sorted(scripts_of(phrase) - set(self.scripts.values()))
+            if foreign:
+                supported = ", ".join(f"{self.language_names[c]} ({self.scripts[c]} script)" for c in self.languages)
+                raise InstructionError(
+                    f"unknown waypoint {text.strip()!r}: no phrases in {' or '.join(foreign)} script "
+                    f"(supported: {supported})"
+                )
             close = difflib.get_close_matches(phrase, self._lookup, n=CLOSEST_MATCHES, cutoff=0.0)
             raise InstructionError(
                 f"unknown waypoint {text.strip()!r}; closest valid phrases: "
@@ -174,15 +205,16 @@ class Lexicon:
         region, language = self._lookup[phrase]
         return Waypoint(region=region, language=language, text=phrase)
 
-    def parse(self, instruction: str) -> Path:
-        """Parse an instruction into a :class:`Path`, checking that it is a valid path.
+    def parse(self, instruction: str) -> Instruction:
+        """Parse an instruction into an :class:`Instruction`, checking that it is a valid path.
 
         A valid path starts at the start region (top center), ends at the goal region
         (bottom center), and never names the same region twice in a row.
 
         :raises InstructionError: with a message that says what is wrong.
+        :raises TypeError: if ``instruction`` is not a str.
         """
-        if not isinstance(instruction, str) or not normalize(instruction):
+        if not normalize(instruction):
             raise InstructionError(
                 "empty instruction; write waypoints separated by commas, e.g. "
                 f"{self.start_region!r}, ..., {self.goal_region!r}"
@@ -195,8 +227,8 @@ class Lexicon:
                 )
         return self.path(self.waypoint(part) for part in parts)
 
-    def path(self, waypoints: Iterable[Waypoint]) -> Path:
-        """Check a sequence of waypoints and return it as a :class:`Path`."""
+    def path(self, waypoints: Iterable[Waypoint]) -> Instruction:
+        """Check a sequence of waypoints and return it as an :class:`Instruction`."""
         waypoints = tuple(waypoints)
         if not waypoints:
             raise InstructionError("empty path: it needs at least a start and a goal waypoint")
@@ -216,9 +248,9 @@ class Lexicon:
                     f"waypoints {position - 1} and {position} both name {a.region!r} "
                     f"({a.text!r}, {b.text!r}); consecutive waypoints must differ"
                 )
-        return Path(waypoints)
+        return Instruction(waypoints)
 
-    def make_path(self, regions: Sequence[str], languages: str | Sequence[str]) -> Path:
+    def make_path(self, regions: Sequence[str], languages: str | Sequence[str]) -> Instruction:
         """Write a path from its regions, in one language or one language per waypoint."""
         if isinstance(languages, str):
             languages = [languages] * len(regions)
@@ -237,6 +269,6 @@ def default_lexicon() -> Lexicon:
     return Lexicon(json.loads(source.read_text(encoding="utf-8")))
 
 
-def parse_instruction(instruction: str) -> Path:
+def parse_instruction(instruction: str) -> Instruction:
     """Parse ``instruction`` with the default lexicon (see :meth:`Lexicon.parse`)."""
     return default_lexicon().parse(instruction)

@@ -7,13 +7,15 @@ work with a message that names the key and the values it allows.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path as FilePath
+from pathlib import Path
 from typing import Any
 
 import yaml
 
+from pipeline.errors import PipelineError
 from pipeline.lexicon import InstructionError, default_lexicon
 from pipeline.routes import MAX_WAYPOINTS, MIN_WAYPOINTS
 from pipeline.suites import suite_names
@@ -26,12 +28,86 @@ MAX_DOWNSAMPLE = 200  # the frame's height: beyond it the pooled frame has no pi
 MAX_HOLDOUT_PATHS = 500  # paths numbered below 1000, like the paper's, in the evaluation seeds
 
 
-class ParamsError(ValueError):
+class ParamsError(PipelineError, ValueError):
     """``params.yaml`` has a missing, unknown or invalid value; the message names the key."""
 
 
+RECORD_VARIABLE = "GUIDED_LANDER_RECORD_PARAMS"
+"""If set, a file to which every process appends each params key it reads, ``<stage>\t<key>`` a line
+(``$GUIDED_LANDER_STAGE``, set by ``pipeline.stages.run_stage``): how a test checks that each stage
+reads only the params ``dvc.yaml`` declares for it, so that a change to any other reruns nothing."""
+STAGE_VARIABLE = "GUIDED_LANDER_STAGE"
+_read_keys: set[str] | None = None  # the keys read so far, while recording
+
+
+class _Recorded:
+    """A params section that, while recording, notes each of its fields read, by its params key."""
+
+    _DERIVED = frozenset({"algos", "generated"})  # containers of sections that carry their own keys
+
+    def __getattribute__(self, name: str) -> Any:
+        value = object.__getattribute__(self, name)
+        if _read_keys is not None and not name.startswith("_") and not isinstance(value, _Recorded | _RecordedDict):
+            prefix = object.__getattribute__(self, "__dict__").get("_key")
+            if prefix is not None and name in type(self).__dataclass_fields__ and name not in _Recorded._DERIVED:
+                _note_read(f"{prefix}.{name}" if prefix else name)
+        return value
+
+
+class _RecordedDict(dict):
+    """A params mapping (``curricula``, ``evaluate.suites``) that, while recording, notes each entry
+    whose value is read, as ``<key>.<name>``; its names alone (``in``, iteration) are not a read."""
+
+    def _note(self, name: str) -> None:
+        prefix = self.__dict__.get("_key")
+        if _read_keys is not None and prefix is not None:
+            _note_read(f"{prefix}.{name}")
+
+    def __getitem__(self, name: str) -> Any:
+        self._note(name)
+        return super().__getitem__(name)
+
+    def get(self, name: str, default: Any = None) -> Any:
+        if name in self:
+            self._note(name)
+        return super().get(name, default)
+
+    def items(self):
+        for name in self:
+            self._note(name)
+        return super().items()
+
+    def values(self):
+        for name in self:
+            self._note(name)
+        return super().values()
+
+
+def _note_read(key: str) -> None:
+    if key not in _read_keys:
+        _read_keys.add(key)
+        with open(os.environ[RECORD_VARIABLE], "a", encoding="utf-8") as file:
+            file.write(f"{os.environ.get(STAGE_VARIABLE, '')}\t{key}\n")
+
+
+def _name_sections(params: Params) -> Params:
+    """Give each section of ``params`` its key in the params document (for :class:`_Recorded`)."""
+    named = {"": params, "evaluate.holdout": params.evaluate.holdout}
+    named.update({name: getattr(params, name) for name in ("collect", "pairs", "data_report", "encoders")})
+    named.update({"training": params.training, "evaluate": params.evaluate})
+    named.update(params.algos)
+    named.update({f"curricula.{name}.generate": section for name, section in params.generated.items()})
+    for key, section in named.items():
+        object.__setattr__(section, "_key", key)
+    for section, name, key in ((params, "curricula", "curricula"), (params.evaluate, "suites", "evaluate.suites")):
+        mapping = _RecordedDict(object.__getattribute__(section, name))
+        mapping._key = key
+        object.__setattr__(section, name, mapping)
+    return params
+
+
 @dataclass(frozen=True)
-class CollectParams:
+class CollectParams(_Recorded):
     episodes: int
     """Episodes the scripted pilot flies, cycling through ``routes``."""
     frames_per_region: int
@@ -48,7 +124,7 @@ class CollectParams:
 
 
 @dataclass(frozen=True)
-class PairsParams:
+class PairsParams(_Recorded):
     languages: tuple[str, ...]
     per_language: int
     """Image-text pairs per language, half true and half false (the paper: 876)."""
@@ -57,13 +133,13 @@ class PairsParams:
 
 
 @dataclass(frozen=True)
-class DataReportParams:
+class DataReportParams(_Recorded):
     samples: int
     """Sample pairs shown in the picture, half true and half false."""
 
 
 @dataclass(frozen=True)
-class EncodersParams:
+class EncodersParams(_Recorded):
     embedding_dim: int
     downsample: int
     """Area-pooling factor the CNN applies to the 200 x 300 frame first."""
@@ -82,7 +158,7 @@ BACKENDS = ("sb3", "sbx")  # Stable-Baselines3 (PyTorch) and SBX (JAX): pipeline
 
 
 @dataclass(frozen=True)
-class AlgoParams:
+class AlgoParams(_Recorded):
     """One algorithm's section (``sac``, ``ppo``, ``ddpg``)."""
 
     steps: dict[str, int]
@@ -98,7 +174,7 @@ class AlgoParams:
 
 
 @dataclass(frozen=True)
-class TrainingParams:
+class TrainingParams(_Recorded):
     eval_every: int
     """Env steps between evaluations on the curriculum's paths."""
     eval_episodes: int
@@ -119,7 +195,7 @@ class TrainingParams:
 
 
 @dataclass(frozen=True)
-class GenerateParams:
+class GenerateParams(_Recorded):
     """A curriculum's ``generate`` section: each training episode flies a freshly drawn route."""
 
     min_waypoints: int
@@ -128,7 +204,7 @@ class GenerateParams:
 
 
 @dataclass(frozen=True)
-class HoldoutParams:
+class HoldoutParams(_Recorded):
     paths: int
     """Paths of the generated ``holdout`` suite (``pipeline.evaluation.holdout_suite``)."""
     episodes: int
@@ -138,7 +214,7 @@ class HoldoutParams:
 
 
 @dataclass(frozen=True)
-class EvaluateParams:
+class EvaluateParams(_Recorded):
     episodes: int
     """Episodes flown per path, deterministic actions, seeds disjoint from training's."""
     suites: dict[str, tuple[str, ...]]
@@ -149,7 +225,7 @@ class EvaluateParams:
 
 
 @dataclass(frozen=True)
-class Params:
+class Params(_Recorded):
     seed: int
     collect: CollectParams
     pairs: PairsParams
@@ -322,7 +398,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     margin = encoders.number("margin", minimum=-1.0)
     if margin > 1.0:
         raise ParamsError(f"{PARAMS_FILE}: 'encoders.margin' must be a cosine in [-1, 1], not {margin}")
-    return Params(
+    params = Params(
         seed=seed,
         collect=CollectParams(
             episodes=collect.integer("episodes", 1),
@@ -365,6 +441,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             ),
         ),
     )
+    return _name_sections(params)
 
 
 # hyperparameter -> (lowest, highest or None, whether the lowest itself is refused)
@@ -380,6 +457,150 @@ HYPERPARAMETER_RANGES = {
     "learning_starts": (0, None, False),
 }
 
+# Keyword arguments that pipeline.agents sets itself, never params.
+RESERVED_HYPERPARAMETERS = frozenset(
+    {"policy", "env", "seed", "policy_kwargs", "action_noise", "verbose", "_init_setup_model"}
+)
+# The keyword arguments of each algorithm's class in each backend that ``hyperparameters`` may give:
+# the class's own less the reserved ones. Written out so that params are checked before any stage
+# imports SB3 or JAX; a test checks them against the classes' signatures.
+HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
+    ("sac", "sb3"): frozenset(
+        {
+            "batch_size",
+            "buffer_size",
+            "device",
+            "ent_coef",
+            "gamma",
+            "gradient_steps",
+            "learning_rate",
+            "learning_starts",
+            "n_steps",
+            "optimize_memory_usage",
+            "replay_buffer_class",
+            "replay_buffer_kwargs",
+            "sde_sample_freq",
+            "stats_window_size",
+            "target_entropy",
+            "target_update_interval",
+            "tau",
+            "tensorboard_log",
+            "train_freq",
+            "use_sde",
+            "use_sde_at_warmup",
+        }
+    ),
+    ("sac", "sbx"): frozenset(
+        {
+            "batch_size",
+            "buffer_size",
+            "device",
+            "ent_coef",
+            "gamma",
+            "gradient_steps",
+            "learning_rate",
+            "learning_starts",
+            "n_steps",
+            "param_resets",
+            "policy_delay",
+            "qf_learning_rate",
+            "replay_buffer_class",
+            "replay_buffer_kwargs",
+            "sde_sample_freq",
+            "stats_window_size",
+            "target_entropy",
+            "tau",
+            "tensorboard_log",
+            "train_freq",
+            "use_sde",
+            "use_sde_at_warmup",
+        }
+    ),
+    ("ppo", "sb3"): frozenset(
+        {
+            "batch_size",
+            "clip_range",
+            "clip_range_vf",
+            "device",
+            "ent_coef",
+            "gae_lambda",
+            "gamma",
+            "learning_rate",
+            "max_grad_norm",
+            "n_epochs",
+            "n_steps",
+            "normalize_advantage",
+            "rollout_buffer_class",
+            "rollout_buffer_kwargs",
+            "sde_sample_freq",
+            "stats_window_size",
+            "target_kl",
+            "tensorboard_log",
+            "use_sde",
+            "vf_coef",
+        }
+    ),
+    ("ppo", "sbx"): frozenset(
+        {
+            "batch_size",
+            "clip_range",
+            "clip_range_vf",
+            "device",
+            "ent_coef",
+            "gae_lambda",
+            "gamma",
+            "learning_rate",
+            "max_grad_norm",
+            "n_epochs",
+            "n_steps",
+            "normalize_advantage",
+            "rollout_buffer_class",
+            "rollout_buffer_kwargs",
+            "sde_sample_freq",
+            "target_kl",
+            "tensorboard_log",
+            "use_sde",
+            "vf_coef",
+        }
+    ),
+    ("ddpg", "sb3"): frozenset(
+        {
+            "batch_size",
+            "buffer_size",
+            "device",
+            "gamma",
+            "gradient_steps",
+            "learning_rate",
+            "learning_starts",
+            "n_steps",
+            "optimize_memory_usage",
+            "replay_buffer_class",
+            "replay_buffer_kwargs",
+            "tau",
+            "tensorboard_log",
+            "train_freq",
+        }
+    ),
+    ("ddpg", "sbx"): frozenset(
+        {
+            "batch_size",
+            "buffer_size",
+            "device",
+            "gamma",
+            "gradient_steps",
+            "learning_rate",
+            "learning_starts",
+            "n_steps",
+            "qf_learning_rate",
+            "replay_buffer_class",
+            "replay_buffer_kwargs",
+            "tau",
+            "tensorboard_log",
+            "train_freq",
+        }
+    ),
+}
+
 
 def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
     keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma", "backend")
@@ -388,8 +609,15 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     hyperparameters = section.get("hyperparameters")
     if not isinstance(hyperparameters, Mapping):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.hyperparameters' must be a mapping of keyword arguments")
-    # Their names are checked against the Stable-Baselines3 class by pipeline.agents (it imports SB3);
-    # the values of the common ones here.
+    backend = section.values.get("backend", "sb3")
+    if backend not in BACKENDS:
+        raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    unknown = sorted(set(hyperparameters) - HYPERPARAMETERS[name, backend])
+    if unknown:
+        raise ParamsError(
+            f"{PARAMS_FILE}: '{name}.hyperparameters' has unknown {unknown}; allowed for {backend} {name}: "
+            f"{', '.join(sorted(HYPERPARAMETERS[name, backend]))}"
+        )
     for key, (low, high, low_open) in HYPERPARAMETER_RANGES.items():
         value = hyperparameters.get(key)
         if value is None:
@@ -404,9 +632,6 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
     sigma = section.values.get("action_noise_sigma")
-    backend = section.values.get("backend", "sb3")
-    if backend not in BACKENDS:
-        raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
     return AlgoParams(
         steps={c: steps.integer(c, 1) for c in curricula},
         n_envs=section.integer("n_envs", 1),
@@ -417,7 +642,7 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     )
 
 
-def load_params(path: str | FilePath = PARAMS_FILE) -> Params:
+def load_params(path: str | Path = PARAMS_FILE) -> Params:
     """Read and validate ``params.yaml``."""
     try:
         with open(path, encoding="utf-8") as f:
@@ -426,4 +651,8 @@ def load_params(path: str | FilePath = PARAMS_FILE) -> Params:
         raise ParamsError(f"{path} not found: run the pipeline from the project's top folder") from None
     except yaml.YAMLError as error:
         raise ParamsError(f"{path} is not valid YAML: {error}") from None
-    return parse_params(document)
+    params = parse_params(document)
+    if os.environ.get(RECORD_VARIABLE):
+        global _read_keys
+        _read_keys = set()
+    return params

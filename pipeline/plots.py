@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
 
 
-def save_figure(figure, path: FilePath, dpi: int, rect: tuple[float, float, float, float] | None = None) -> None:
+def save_figure(figure, path: Path, dpi: int, rect: tuple[float, float, float, float] | None = None) -> None:
     """Lay out (within ``rect`` of the figure, if given), save (PNG, no timestamp metadata: same
     figure, same bytes) and close ``figure``."""
     figure.tight_layout(rect=rect)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from pipeline.lexicon import Path, Waypoint
+from pipeline.lexicon import Instruction, Waypoint
 from pipeline.regions import LANDED_Y, PAD_X, region_center, region_of
 
 NO_PROGRESS_PENALTY = -1.0  # per step that does not bring the lander closer to its target
@@ -57,7 +57,7 @@ class PathProgress:
     that waypoint's region); it and those before it count as reached.
     """
 
-    def __init__(self, path: Path, start: int = 0) -> None:
+    def __init__(self, path: Instruction, start: int = 0) -> None:
         if not 0 <= start < len(path) - 1:
             raise ValueError(f"start must be a waypoint before the last, in [0, {len(path) - 2}], not {start}")
         self.path = path
@@ -66,7 +66,7 @@ class PathProgress:
         self._final = len(path) - 1
         # Reference points: each region's center, but the pad for the final waypoint.
         self._points = [region_center(w.region) for w in self._waypoints[:-1]] + [(PAD_X, LANDED_Y)]
-        # Path length left after each reference point (for the shaping potential).
+        # Instruction length left after each reference point (for the shaping potential).
         self._tail = [0.0] * len(self._points)
         for i in range(len(self._points) - 2, -1, -1):
             self._tail[i] = self._tail[i + 1] + math.dist(self._points[i], self._points[i + 1])
@@ -162,7 +162,7 @@ class PaperReward:
     early_landing_paid: bool = False
     landed_steps: int = 0
 
-    def reset(self, path: Path, state: LanderState, start: int = 0) -> None:
+    def reset(self, path: Instruction, state: LanderState, start: int = 0) -> None:
         self.progress = PathProgress(path, start)
         self.previous = state
         self.early_landing_paid = False

@@ -20,7 +20,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.stages import paths
+from pipeline.stages import outputs
 
 SHIPPED = Path("models/shipped")
 MANIFEST = "shipped.json"
@@ -60,9 +60,9 @@ class AgentSource:
 def agent_source(curriculum: str, root: Path = Path(".")) -> AgentSource | None:
     """The user's trained agent of ``curriculum`` if there is one, else the shipped one, else None."""
     root = Path(root)
-    own = root / paths.AGENTS / curriculum
+    own = root / outputs.AGENTS / curriculum
     if (own / "model.zip").is_file():
-        return AgentSource(own, root / paths.ENCODERS, shipped=False)
+        return AgentSource(own, root / outputs.ENCODERS, shipped=False)
     shipped = root / SHIPPED / curriculum
     if (shipped / "model.zip").is_file():
         return AgentSource(shipped, root / SHIPPED / ENCODERS, shipped=True)
@@ -84,10 +84,10 @@ def ship(curricula: list[str], root: Path = Path(".")) -> dict:
     if target.exists():
         shutil.rmtree(target)
     target.mkdir(parents=True)
-    shutil.copytree(root / paths.ENCODERS, target / ENCODERS)
+    shutil.copytree(root / outputs.ENCODERS, target / ENCODERS)
     manifest = {"encoders": dvc_dir_hash(target / ENCODERS), "agents": {}}
     for curriculum in curricula:
-        source = root / paths.AGENTS / curriculum
+        source = root / outputs.AGENTS / curriculum
         if not (source / "model.zip").is_file():
             raise FileNotFoundError(f"no trained agent in {source}: run `dvc repro train_agent@{curriculum}` first")
         shutil.copytree(source, target / curriculum)

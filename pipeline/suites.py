@@ -1,6 +1,6 @@
 """The paper's paths as data: the 9 training routes and the evaluation suites (paper Tables 3-6; docs/design.md).
 
-The paths live in ``data/suites.json``; this module turns them into :class:`~pipeline.lexicon.Path`
+The paths live in ``data/suites.json``; this module turns them into :class:`~pipeline.lexicon.Instruction`
 objects written with the lexicon.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 
-from pipeline.lexicon import InstructionError, Lexicon, Path, default_lexicon
+from pipeline.lexicon import Instruction, InstructionError, Lexicon, default_lexicon
 
 PAPER_LANGUAGES = ("en", "te", "ta", "ml")
 
@@ -24,7 +24,7 @@ SEEN = "seen"  # the suite of a curriculum's own training paths
 class SuitePath:
     """One evaluation path and the average reward the paper reports for it, per algorithm."""
 
-    path: Path
+    path: Instruction
     paper_reward: dict[str, float]
     """Algorithm -> the paper's average reward on this path; empty where the paper gives none."""
 
@@ -40,7 +40,7 @@ def training_routes() -> tuple[tuple[str, ...], ...]:
     return tuple(tuple(route) for route in _document()["training_routes"])
 
 
-def training_paths(languages: Sequence[str], lexicon: Lexicon | None = None) -> list[Path]:
+def training_paths(languages: Sequence[str], lexicon: Lexicon | None = None) -> list[Instruction]:
     """The training routes written in each of ``languages`` (9 paths per language)."""
     lexicon = lexicon or default_lexicon()
     languages = lexicon.check_languages(languages)
@@ -87,7 +87,7 @@ def suite(name: str, lexicon: Lexicon | None = None) -> list[SuitePath]:
     ]
 
 
-def all_paths(lexicon: Lexicon | None = None) -> dict[str, list[Path]]:
+def all_paths(lexicon: Lexicon | None = None) -> dict[str, list[Instruction]]:
     """Every path of the paper by group: the 36 training paths, then each evaluation suite."""
     groups = {"training": training_paths(PAPER_LANGUAGES, lexicon)}
     groups.update({name: [entry.path for entry in suite(name, lexicon)] for name in suite_names()})

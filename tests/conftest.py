@@ -1,6 +1,7 @@
 import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -75,3 +76,14 @@ def guidance(encoder_dir):
     from pipeline.guidance import Guidance
 
     return Guidance(encoder_dir, expected_embedding_dim=10)
+
+
+def policy_parameters(model) -> list[np.ndarray]:
+    """Every learned array of a model: SB3's state dicts, or SBX's train states (optimizers included)."""
+    import jax
+
+    if hasattr(model.policy, "actor_state") or hasattr(model.policy, "qf_state"):
+        states = [getattr(model.policy, n, None) for n in ("actor_state", "qf_state", "vf_state")]
+        states.append(getattr(model, "ent_coef_state", None))
+        return [np.asarray(leaf) for state in states if state is not None for leaf in jax.tree_util.tree_leaves(state)]
+    return [tensor.detach().cpu().numpy().copy() for tensor in model.policy.state_dict().values()]

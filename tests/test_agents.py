@@ -1,14 +1,18 @@
+import inspect
 from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import policy_parameters
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import pipeline  # noqa: F401
 from pipeline.agents import (
     Checkpoint,
     GuidedEvalCallback,
     algorithm,
+    checkpoint_folders,
     discount,
     make_guided_env,
     make_model,
@@ -17,7 +21,7 @@ from pipeline.agents import (
 )
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
-from pipeline.params import ALGOS, BACKENDS, ParamsError, parse_params
+from pipeline.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
 
 LEXICON = default_lexicon()
 
@@ -117,23 +121,62 @@ def test_ddpg_uses_ornstein_uhlenbeck_noise(params, guidance):
     assert type(model.action_noise).__name__ == "OrnsteinUhlenbeckActionNoise"
 
 
-def test_resuming_from_a_checkpoint_continues_the_step_count(params, guidance, tmp_path):
-    settings = quick(params.algos["sac"])
-    run = {"algo": "sac", "settings": {"steps": 1}, "encoder_checksum": guidance.checksum}
-    env = make_training_env(["te"], 1, guidance, seed=0)
-    model = make_model("sac", settings, env, seed=0)
-    checkpoint = Checkpoint(tmp_path, every=100, run=run)
-    model.learn(150, callback=checkpoint)
-    resumed = resume(tmp_path, run, "sac", settings.backend, env)
-    assert resumed is not None and resumed.num_timesteps == 100
-    assert resumed.replay_buffer.size() == 100
+class StopAt(BaseCallback):
+    """Stops training at ``steps`` env steps, as a kill would, but in-process."""
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = steps
+
+    def _on_step(self) -> bool:
+        return self.num_timesteps < self.steps
+
+
+def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None, run=None):
+    """Train from scratch (or from ``folder``'s checkpoint) to ``total`` steps; (model, curve)."""
+    run = run or {"algo": name, "settings": {"backend": settings.backend}, "encoder_checksum": guidance.checksum}
+    env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
+    resumed = resume(folder, run, name, settings.backend, env)
+    model = resumed.model if resumed else make_model(name, settings, env, seed=0)
     evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=64, episodes=1)
-    resumed.learn(100, callback=evaluation, reset_num_timesteps=False)
-    assert resumed.num_timesteps == 200
-    assert [row["step"] for row in evaluation.history] == [128, 192]  # the schedule goes on
-    assert resume(tmp_path, {**run, "algo": "ddpg"}, "sac", settings.backend, env) is None  # another run's
-    checkpoint.clear()
-    assert resume(tmp_path, run, "sac", settings.backend, env) is None
+    if resumed:
+        evaluation.restore(resumed.history)
+    checkpoint = Checkpoint(folder, 100, run, evaluation.history, resumed.random_state if resumed else None)
+    callbacks = [evaluation, checkpoint] + ([StopAt(stop_at)] if stop_at else [])
+    model.learn(total - model.num_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=False)
+    return model, evaluation.history
+
+
+@pytest.mark.parametrize(("name", "backend"), [("sac", "sbx"), ("sac", "sb3"), ("ppo", "sb3"), ("ddpg", "sbx")])
+def test_a_resumed_run_ends_exactly_as_an_uninterrupted_one(name, backend, params, guidance, tmp_path):
+    settings = replace(quick(params.algos[name], **({"n_steps": 32} if name == "ppo" else {})), backend=backend)
+    total = 320
+    whole, whole_curve = train_with_checkpoints(name, settings, guidance, tmp_path / "whole", total)
+    _, cut_curve = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total, stop_at=230)
+    assert cut_curve[-1]["step"] < total
+    folders = checkpoint_folders(tmp_path / "cut")
+    assert folders and len(folders) <= Checkpoint.KEEP
+    resumed, resumed_curve = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total)
+    assert resumed.num_timesteps == whole.num_timesteps
+    assert resumed_curve == whole_curve  # the curve survives the resume, each point as it was
+    for mine, theirs in zip(policy_parameters(resumed), policy_parameters(whole), strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+
+
+def test_a_damaged_checkpoint_is_set_aside_and_an_older_one_used(params, guidance, tmp_path, capsys):
+    settings = quick(params.algos["sac"])
+    train_with_checkpoints("sac", settings, guidance, tmp_path, 320, stop_at=310)
+    newest, older = checkpoint_folders(tmp_path)
+    (newest / Checkpoint.MODEL).write_bytes((newest / Checkpoint.MODEL).read_bytes()[:100])  # truncated
+    (tmp_path / ".step-000000000400.partial").mkdir()  # a checkpoint killed while being written
+    run = {"algo": "sac", "settings": {"backend": settings.backend}, "encoder_checksum": guidance.checksum}
+    resumed = resume(tmp_path, run, "sac", settings.backend, make_training_env(["te"], settings.n_envs, guidance, 0))
+    assert resumed is not None and f"step-{resumed.step:012d}" == older.name
+    assert "is damaged" in capsys.readouterr().err
+    assert checkpoint_folders(tmp_path) == [older] and (tmp_path / f"damaged-{newest.name}").is_dir()
+    assert resume(tmp_path, {**run, "algo": "ddpg"}, "sac", settings.backend, None) is None  # another run's
+    Checkpoint(tmp_path, 100, run).clear()
+    assert resume(tmp_path, run, "sac", settings.backend, None) is None
 
 
 def test_unknown_algo_lists_the_valid_ones(default_params_document):
@@ -155,15 +198,25 @@ def test_the_training_env_shapes_with_the_algorithms_gamma(params, guidance):
         gamma = discount(name, settings)
         assert gamma == settings.hyperparameters.get("gamma", 0.99)
         venv = make_training_env(["te"], 1, guidance, 0, shaping=10.0, gamma=gamma)
-        assert venv.venv.envs[0].env.gamma == gamma
+        assert venv.venv.envs[0].get_wrapper_attr("gamma") == gamma
 
 
-def test_unknown_hyperparameter_names_the_allowed_ones(params, guidance):
-    settings = replace(params.algos["sac"], hyperparameters={"learning_rat": 1e-3})
+def test_unknown_hyperparameter_is_refused_with_the_params_naming_the_allowed_ones(default_params_document):
+    document = {
+        **default_params_document,
+        "sac": {**default_params_document["sac"], "hyperparameters": {"learning_rat": 1}},
+    }
     with pytest.raises(
-        ParamsError, match=r"'sac.hyperparameters' has unknown \['learning_rat'\]; allowed for sbx SAC: .*learning_rate"
+        ParamsError, match=r"'sac.hyperparameters' has unknown \['learning_rat'\]; allowed for sbx sac: .*learning_rate"
     ):
-        make_model("sac", settings, make_training_env(["te"], 1, guidance, 0), seed=0)
+        parse_params(document)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ALGOS)
+def test_the_allowed_hyperparameters_are_the_classes_keyword_arguments(name, backend):
+    signature = inspect.signature(algorithm(name, backend).__init__).parameters
+    assert HYPERPARAMETERS[name, backend] == set(signature) - {"self", *RESERVED_HYPERPARAMETERS}
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -176,3 +229,15 @@ def test_the_same_seed_trains_the_same_agent(backend, params, guidance):
         model.learn(200)
         actions.append(model.predict(obs, deterministic=True)[0])
     np.testing.assert_array_equal(actions[0], actions[1])
+
+
+def test_checkpoints_go_outside_the_workspace_when_asked_one_folder_per_run(monkeypatch, tmp_path):
+    from pipeline.stages.train_agent import CHECKPOINTS_VARIABLE, checkpoint_folder
+
+    default = tmp_path / "models/checkpoints/telugu"
+    monkeypatch.delenv(CHECKPOINTS_VARIABLE, raising=False)
+    assert checkpoint_folder(default, "telugu", {"seed": 0}) == default
+    monkeypatch.setenv(CHECKPOINTS_VARIABLE, str(tmp_path / "shared"))
+    seed0, seed1 = (checkpoint_folder(default, "telugu", {"seed": seed}) for seed in (0, 1))
+    assert seed0.parent == seed1.parent == tmp_path / "shared" and seed0 != seed1
+    assert seed0.name.startswith("telugu-") and seed0 == checkpoint_folder(default, "telugu", {"seed": 0})

@@ -1,16 +1,20 @@
 """The collect and pairs stages on tiny params, called as library functions."""
 
+import subprocess
+import sys
+
 import cv2
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from conftest import ROOT
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_table, write_table
+from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, check_pairs, read_table, write_table
 from pipeline.params import parse_params
 from pipeline.regions import REGIONS, distance_to_border, region_of
 from pipeline.stages.collect import collect
+from pipeline.stages.outputs import FRAMES_INDEX
 from pipeline.stages.pairs import build_pairs
-from pipeline.stages.paths import FRAMES_INDEX
 
 
 @pytest.fixture(scope="module")
@@ -127,3 +131,33 @@ def test_missing_or_corrupt_or_wrong_table_names_the_stage_that_makes_it(tmp_pat
 def test_tables_round_trip_with_their_schema(tmp_path, collected):
     write_table(collected[1], tmp_path / "frames.parquet", FRAMES_SCHEMA)
     assert read_table(tmp_path / "frames.parquet", FRAMES_SCHEMA, made_by="collect").equals(collected[1])
+
+
+def test_a_pair_table_the_pairs_stage_did_not_write_is_refused(collected, pair_table):
+    frames = collected[1].to_pandas()
+    assert check_pairs(pair_table, frames) is pair_table
+    bad = pair_table.copy()
+    bad.loc[0, "split"] = "holdout"
+    bad.loc[1, "label"] = 0
+    bad.loc[2, "frame_id"] = 10**9
+    with pytest.raises(DatasetError) as error:
+        check_pairs(bad, frames)
+    message = str(error.value)
+    assert "unknown split values ['holdout']" in message and "labels [0]" in message
+    assert "1 frame ids not in the frames table (1000000000)" in message and "dvc repro pairs" in message
+
+
+@pytest.mark.parametrize(
+    ("stage", "args", "message"),
+    [
+        ("train_agent", ["nosuch"], "train_agent: error: usage: train_agent <curriculum>"),
+        ("evaluate", [], "evaluate: error: usage: evaluate <curriculum>"),
+    ],
+)
+def test_a_stage_ends_a_users_mistake_with_one_line_and_status_2(stage, args, message):
+    result = subprocess.run(
+        [sys.executable, "-m", f"pipeline.stages.{stage}", *args], capture_output=True, text=True, cwd=ROOT
+    )
+    assert result.returncode == 2
+    assert result.stderr.strip().startswith(message) and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

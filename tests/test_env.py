@@ -194,3 +194,10 @@ def test_a_generator_draws_a_new_route_and_languages_each_episode():
     assert len({info["path"] for info in infos}) == 20
     languages = {w.language for s in range(20) for w in (env.reset(seed=s), env.unwrapped.path)[1].waypoints}
     assert languages == {"en", "te", "ta", "ml"}
+
+
+@pytest.mark.parametrize("instruction", [5, b"top center, bottom center", 2.5])
+def test_an_instruction_of_the_wrong_type_is_a_type_error_naming_it(instruction):
+    env = gym.make("GuidedLunarLander-v0")
+    with pytest.raises(TypeError, match=type(instruction).__name__):
+        env.reset(seed=0, options={"instruction": instruction})

@@ -47,6 +47,36 @@ def test_old_style_malayalam_chillu_is_recognized():
     assert LEXICON.waypoint(old_style).region == "top center"
 
 
+@pytest.mark.parametrize("invisible", ["\u200c", "\u200d", "\u200b", "\u2060", "\ufeff"])
+def test_invisible_format_characters_do_not_change_a_phrase(invisible):
+    malayalam = LEXICON.phrase("middle left", "ml")
+    typed = malayalam[:3] + invisible + malayalam[3:]
+    assert typed != malayalam and normalize(typed) == malayalam
+    assert LEXICON.waypoint(invisible + typed).region == "middle left"
+
+
+def test_a_chillu_with_a_joiner_still_becomes_the_atomic_chillu():
+    assert normalize("\u0d32\u0d4d\u200d") == "\u0d7d"
+
+
+@pytest.mark.parametrize("value", [5, b"top center, bottom center", None, ["top center"]])
+def test_an_instruction_that_is_not_text_names_its_type(value):
+    with pytest.raises(TypeError, match=f"not {type(value).__name__}"):
+        parse_instruction(value)
+
+
+def test_a_phrase_in_a_script_the_lexicon_lacks_says_so():
+    with pytest.raises(InstructionError, match="no phrases in Kannada script") as error:
+        parse_instruction("top center, ಮಧ್ಯ ಕೇಂದ್ರ, bottom center")
+    assert "Telugu (Telugu script)" in str(error.value) and "closest" not in str(error.value)
+
+
+@pytest.mark.parametrize("separator", [";", " |", " ->"])
+def test_another_separator_gets_a_hint_to_use_commas(separator):
+    with pytest.raises(InstructionError, match="separate waypoints with commas"):
+        parse_instruction(f"top center{separator} middle center, bottom center")
+
+
 def test_unknown_phrase_names_the_closest_valid_phrases():
     with pytest.raises(InstructionError, match="unknown waypoint 'midle centre'") as error:
         parse_instruction("top center, midle centre, bottom center")

@@ -1,5 +1,5 @@
 import pytest
-from conftest import with_overrides
+from conftest import ROOT, with_overrides
 
 from pipeline.params import ParamsError, load_params, parse_params
 
@@ -48,3 +48,31 @@ def test_invalid_params_name_the_key_and_the_allowed_values(default_params_docum
 def test_missing_params_file(tmp_path):
     with pytest.raises(ParamsError, match="not found"):
         load_params(tmp_path / "params.yaml")
+
+
+def test_while_recording_each_params_key_read_is_noted_once_with_its_stage(tmp_path, monkeypatch):
+    import pipeline.params as params_module
+
+    record = tmp_path / "read.tsv"
+    monkeypatch.setenv(params_module.RECORD_VARIABLE, str(record))
+    monkeypatch.setenv(params_module.STAGE_VARIABLE, "train_agent@telugu")
+    monkeypatch.setattr(params_module, "_read_keys", None)
+    params = params_module.load_params(ROOT / "params.yaml")
+    assert params.collect.episodes and params.collect.episodes  # read twice, noted once
+    assert "multi" in params.curricula and list(params.curricula)  # names only: not a read
+    assert params.curricula["telugu"] == ("te",)
+    assert params.algos[params.algo].steps and params.evaluate.holdout.seed is not None
+    lines = record.read_text(encoding="utf-8").splitlines()
+    assert lines == [
+        f"train_agent@telugu\t{key}"
+        for key in ("collect.episodes", "curricula.telugu", "algo", "sac.steps", "evaluate.holdout.seed")
+    ]
+
+
+def test_without_the_variable_nothing_is_recorded(monkeypatch):
+    import pipeline.params as params_module
+
+    monkeypatch.delenv(params_module.RECORD_VARIABLE, raising=False)
+    monkeypatch.setattr(params_module, "_read_keys", None)
+    assert params_module.load_params(ROOT / "params.yaml").collect.episodes > 0
+    assert params_module._read_keys is None

@@ -8,16 +8,20 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import ROOT, with_overrides
+from conftest import ROOT, policy_parameters, with_overrides
 
 from pipeline.evaluation import ABLATIONS, SUMMARY_KEYS
+from pipeline.params import RECORD_VARIABLE
 
 STAGES = (
     "collect",
@@ -32,6 +36,7 @@ STAGES = (
     "report",
 )
 MAX_FIGURE_BYTES = 400_000  # small enough to commit
+PARAMS_READ = "params_read.tsv"  # beside the project: what each stage of its `dvc repro` read
 EMBEDDING_REPORT_FILES = (
     "metrics.json",
     "README.md",
@@ -45,8 +50,8 @@ EMBEDDING_REPORT_FILES = (
 )
 
 
-def run(args: list[str], cwd: Path) -> str:
-    env = {
+def stage_env() -> dict:
+    return {
         **os.environ,
         # Stage commands call `python`: make it this interpreter, whether or not a venv is active.
         "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
@@ -56,7 +61,10 @@ def run(args: list[str], cwd: Path) -> str:
         "GIT_COMMITTER_NAME": "smoke",
         "GIT_COMMITTER_EMAIL": "smoke@example.invalid",
     }
-    result = subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True)
+
+
+def run(args: list[str], cwd: Path) -> str:
+    result = subprocess.run(args, cwd=cwd, env=stage_env(), capture_output=True, text=True)
     assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
     return result.stdout + result.stderr
 
@@ -85,7 +93,15 @@ def project(tmp_path_factory, tiny_params_document) -> Path:
     run(["git", "init", "-q"], dest)
     run(["git", "add", "-A"], dest)
     run(["git", "commit", "-q", "-m", "smoke"], dest)
-    dvc("repro", cwd=dest)
+    # Each stage's process (and those it starts) records the params keys it reads.
+    result = subprocess.run(
+        [sys.executable, "-m", "dvc", "repro"],
+        cwd=dest,
+        env={**stage_env(), RECORD_VARIABLE: str(dest.parent / PARAMS_READ)},
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, f"dvc repro failed:\n{result.stdout}\n{result.stderr}"
     return dest
 
 
@@ -211,6 +227,25 @@ def test_fly_prints_the_flight_and_writes_a_gif(project):
     assert bad.returncode == 2 and "middle centre" in bad.stderr and "Traceback" not in bad.stderr
 
 
+def test_every_stage_reads_only_the_params_dvc_yaml_declares_for_it(project):
+    from dvc.dependency.param import ParamsDependency
+    from dvc.repo import Repo
+
+    with Repo(str(project)) as repo:
+        declared = {
+            stage.name: [key for dep in stage.deps if isinstance(dep, ParamsDependency) for key in dep.params]
+            for stage in repo.index.stages
+        }
+    read: dict[str, set[str]] = {}
+    for line in (project.parent / PARAMS_READ).read_text(encoding="utf-8").splitlines():
+        stage, key = line.split("\t")
+        read.setdefault(stage, set()).add(key)
+    assert set(read) == set(declared)  # every stage ran and read its params
+    for stage, keys in read.items():
+        undeclared = sorted(k for k in keys if not any(k == d or k.startswith(f"{d}.") for d in declared[stage]))
+        assert undeclared == [], f"{stage} reads params that dvc.yaml does not declare for it"
+
+
 def test_second_repro_does_nothing(project):
     output = dvc("repro", cwd=project)
     assert "Running stage" not in output
@@ -267,3 +302,43 @@ def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project):
         for curriculum in ("telugu", "multi"):
             record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
             assert record["algo"] == algo and record["settings"]["backend"] == backend
+
+
+def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:
+    """A trained agent's learned arrays, its final evaluation, and its curves (steps and values)."""
+    from pipeline.agents import algorithm
+
+    folder = project / "models/agents" / curriculum
+    record = json.loads((folder / "agent.json").read_text())
+    model = algorithm(record["algo"], record["settings"]["backend"]).load(folder / "model.zip")
+    curves = {
+        str(path.relative_to(project)): pd.read_csv(path, sep="\t")[["step", path.stem]].values.tolist()
+        for path in sorted((project / "reports/training" / curriculum / "plots/metrics").rglob("*.tsv"))
+    }
+    return policy_parameters(model), record["final_evaluation"], curves
+
+
+def test_a_training_killed_part_way_resumes_and_ends_as_if_never_stopped(project, tmp_path):
+    copy = tmp_path / "project"
+    shutil.copytree(project, copy, symlinks=True)
+    stage = [sys.executable, "-m", "pipeline.stages.train_agent", "telugu"]
+    params = yaml.safe_load((copy / "params.yaml").read_text(encoding="utf-8"))
+    params["sac"]["steps"]["telugu"] = 500  # checkpoints every 100 steps
+    (copy / "params.yaml").write_text(yaml.safe_dump(params, allow_unicode=True), encoding="utf-8")
+    run(stage, copy)
+    uninterrupted = training_outcome(copy, "telugu")
+
+    checkpoints = copy / "models/checkpoints/telugu"
+    training = subprocess.Popen(stage, cwd=copy, env=stage_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not list(checkpoints.glob("step-*")) and training.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    training.send_signal(signal.SIGKILL)
+    assert training.wait() == -signal.SIGKILL, "the training ended before its first checkpoint"
+    resumed = run(stage, copy)
+    assert "resuming telugu from a checkpoint" in resumed
+    parameters, final, curves = training_outcome(copy, "telugu")
+    assert final == uninterrupted[1] and curves == uninterrupted[2]
+    for mine, theirs in zip(parameters, uninterrupted[0], strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+    assert not checkpoints.exists()

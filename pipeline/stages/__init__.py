@@ -1,1 +1,26 @@
 """One module per DVC stage. Each reads ``params.yaml``, owns one output folder and writes it whole."""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+
+from pipeline.errors import PipelineError
+from pipeline.params import STAGE_VARIABLE
+
+
+def run_stage(main: Callable[[], None]) -> None:
+    """Run a stage's ``main``. A user's or set-up mistake (:class:`~pipeline.errors.PipelineError`,
+    or an input file not found) ends it with one line, ``<stage>: error: <message>``, and exit status
+    2: the message says what to fix, a traceback would only bury it."""
+    spec = main.__globals__.get("__spec__")  # run with -m, the module is __main__, its spec the stage's
+    stage = (spec.name if spec is not None else main.__module__).rsplit(".", 1)[-1]
+    # Its DVC name (``train_agent@telugu``), for the record of the params it reads (pipeline.params);
+    # an environment variable, so that the processes it starts inherit it.
+    os.environ[STAGE_VARIABLE] = "@".join([stage, *sys.argv[1:2]])
+    try:
+        main()
+    except (PipelineError, FileNotFoundError) as error:
+        print(f"{stage}: error: {error}", file=sys.stderr)
+        raise SystemExit(2) from None

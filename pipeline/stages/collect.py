@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import shutil
 from collections import defaultdict
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import cv2
 import gymnasium as gym
@@ -25,14 +25,15 @@ from tqdm import tqdm
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.datasets import FRAMES_SCHEMA, write_table
+from pipeline.errors import PipelineError
 from pipeline.lexicon import default_lexicon
 from pipeline.params import CollectParams, load_params
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import REGIONS, WORLD_H, WORLD_W, distance_to_border
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 
 
-class CollectionError(RuntimeError):
+class CollectionError(PipelineError, RuntimeError):
     """The flights did not give enough frames of some region."""
 
 
@@ -65,7 +66,7 @@ def fly(route, env_seed: int, pilot_seed: int, params: CollectParams, wanted=Non
     env.close()
 
 
-def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
+def collect(params: CollectParams, seed: int, out: Path) -> pa.Table:
     """Fly, sample and write the frames; return the index table."""
     lexicon = default_lexicon()
     routes = [lexicon.parse(r) for r in params.routes]
@@ -94,7 +95,7 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
 
     if out.exists():
         shutil.rmtree(out)
-    (out / paths.FRAMES_DIR).mkdir(parents=True)
+    (out / outputs.FRAMES_DIR).mkdir(parents=True)
     rows = []
     total = sum(len(steps) for steps in chosen.values())
     with tqdm(total=total, desc="collect: rendering", unit="frame") as bar:
@@ -107,7 +108,7 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
                 if state.region != chosen[episode][step]:
                     raise RuntimeError(f"episode {episode} did not replay identically (step {step})")
                 frame_id = len(rows)
-                file = f"{paths.FRAMES_DIR}/{frame_id:05d}.png"
+                file = f"{outputs.FRAMES_DIR}/{frame_id:05d}.png"
                 ok, png = cv2.imencode(".png", cv2.cvtColor(env.render(), cv2.COLOR_RGB2BGR))
                 assert ok
                 (out / file).write_bytes(png.tobytes())
@@ -136,15 +137,15 @@ def collect(params: CollectParams, seed: int, out: FilePath) -> pa.Table:
                 )
                 bar.update()
     table = pa.Table.from_pylist(rows, schema=FRAMES_SCHEMA)
-    write_table(table, out / paths.FRAMES_INDEX.name, FRAMES_SCHEMA)
+    write_table(table, out / outputs.FRAMES_INDEX.name, FRAMES_SCHEMA)
     return table
 
 
 def main() -> None:
     params = load_params()
-    table = collect(params.collect, params.seed, paths.RAW)
-    print(f"collect: {table.num_rows} frames in {paths.RAW / paths.FRAMES_DIR}, index {paths.FRAMES_INDEX}")
+    table = collect(params.collect, params.seed, outputs.RAW)
+    print(f"collect: {table.num_rows} frames in {outputs.RAW / outputs.FRAMES_DIR}, index {outputs.FRAMES_INDEX}")
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

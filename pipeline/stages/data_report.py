@@ -8,18 +8,18 @@ and ``counts.csv`` (the same counts in long form).
 from __future__ import annotations
 
 import shutil
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from PIL import Image, ImageDraw
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, read_table
+from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, read_table
 from pipeline.fonts import font_for
 from pipeline.lexicon import default_lexicon
 from pipeline.params import SPLITS, load_params
 from pipeline.regions import REGIONS
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 
 COLUMNS_PER_ROW = 4
 CAPTION_H = 58
@@ -38,7 +38,7 @@ def sample_pairs(pair_table: pd.DataFrame, samples: int, languages: tuple[str, .
     return pd.DataFrame(picked)
 
 
-def pairs_picture(samples: pd.DataFrame, frames: pd.DataFrame, frames_dir: FilePath) -> Image.Image:
+def pairs_picture(samples: pd.DataFrame, frames: pd.DataFrame, frames_dir: Path) -> Image.Image:
     """A grid of frames, each captioned with its text, language, label and true region."""
     lexicon = default_lexicon()
     files = frames.set_index("frame_id").file
@@ -100,14 +100,14 @@ def count_tables(pair_table: pd.DataFrame, frames: pd.DataFrame) -> tuple[str, p
 
 def main() -> None:
     params = load_params()
-    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
-    pair_table = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
-    out = paths.DATA_REPORT
+    frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
+    pair_table = check_pairs(read_table(outputs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas(), frames)
+    out = outputs.DATA_REPORT
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
     samples = sample_pairs(pair_table, params.data_report.samples, params.pairs.languages, params.seed)
-    pairs_picture(samples, frames, paths.RAW).save(out / "pairs.png", optimize=True)
+    pairs_picture(samples, frames, outputs.RAW).save(out / "pairs.png", optimize=True)
     markdown, long = count_tables(pair_table, frames)
     (out / "counts.md").write_text(markdown, encoding="utf-8")
     long.to_csv(out / "counts.csv", index=False)
@@ -115,4 +115,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
 import numpy as np
@@ -26,7 +26,7 @@ from matplotlib.patches import Circle
 from PIL import Image, ImageDraw
 from sklearn.metrics import roc_auc_score
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, load_frames, read_table
+from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, load_frames, read_table
 from pipeline.encoders import BimodalEncoder
 from pipeline.fonts import font_file, font_for
 from pipeline.lexicon import default_lexicon
@@ -34,7 +34,7 @@ from pipeline.machine import use_torch_threads
 from pipeline.params import load_params
 from pipeline.plots import save_figure
 from pipeline.regions import REGIONS
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 
 # Paper Table 2: cosine similarity of Telugu "top left" to other Telugu regions (its top 5).
 PAPER_TABLE_2 = {"middle left": 0.98, "top right": 0.06, "bottom left": 0.05, "top center": 0.02, "middle right": -0.08}
@@ -145,7 +145,7 @@ def place_label(axes, image: np.ndarray, xy, alignment, coordinates="data") -> N
     )
 
 
-def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
+def plot_text_umap(points: pd.DataFrame, path: Path) -> None:
     """The text UMAP; its key gives each region's colour with the region's phrase in every language,
     each in its own script."""
     figure, axes = plt.subplots(figsize=(11, 5))
@@ -181,7 +181,7 @@ def plot_text_umap(points: pd.DataFrame, path: FilePath) -> None:
     save_figure(figure, path, dpi=110, rect=(0, 0, 0.5, 1))
 
 
-def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
+def plot_image_umap(points: pd.DataFrame, path: Path) -> None:
     figure, axes = plt.subplots(figsize=(7, 5.5))
     for k, region in enumerate(REGIONS):
         part = points[points.region == region]
@@ -191,7 +191,7 @@ def plot_image_umap(points: pd.DataFrame, path: FilePath) -> None:
     save_figure(figure, path, dpi=110)
 
 
-def plot_similarity(similarity: pd.DataFrame, languages: list[str], path: FilePath) -> None:
+def plot_similarity(similarity: pd.DataFrame, languages: list[str], path: Path) -> None:
     """The heatmap of every region text against every other, each labelled in its own script."""
     figure, axes = plt.subplots(figsize=(11, 10))
     image = axes.imshow(similarity.to_numpy(), cmap="RdBu_r", vmin=-1, vmax=1)
@@ -220,12 +220,12 @@ def table_2(model: BimodalEncoder) -> pd.DataFrame:
 def main() -> None:
     params = load_params()
     use_torch_threads()
-    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
-    pairs = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
-    model = BimodalEncoder.load(paths.ENCODERS)
+    frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
+    pairs = check_pairs(read_table(outputs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas(), frames)
+    model = BimodalEncoder.load(outputs.ENCODERS)
     font_file("Latin")  # fail early, before the slow part, if the fonts are missing
-    images = load_frames(frames, paths.RAW)
-    out = paths.EMBEDDINGS_REPORT
+    images = load_frames(frames, outputs.RAW)
+    out = outputs.EMBEDDINGS_REPORT
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
@@ -300,4 +300,4 @@ Numbers: `text_similarity.csv`.
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

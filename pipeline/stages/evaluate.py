@@ -46,7 +46,7 @@ from pipeline.evaluation import (
     suite_metrics,
 )
 from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 from pipeline.suites import paper_average
 
 EPISODES_FILE = "episodes.parquet"
@@ -54,7 +54,7 @@ EPISODES_FILE = "episodes.parquet"
 
 def metrics_file(curriculum: str, condition: str):
     """Where the summary of one condition (agent, pilot or an ablation) of a curriculum is written."""
-    folder = paths.EVAL_REPORT / curriculum
+    folder = outputs.EVAL_REPORT / curriculum
     if condition == AGENT:
         return folder / "metrics.json"
     if condition == PILOT:
@@ -79,7 +79,7 @@ def fly_condition(curriculum: str, condition: str) -> list:
     if condition == PILOT:
         env, policy = gym.make("GuidedLunarLander-v0"), pilot_policy
     else:
-        model, _, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
+        model, _, guidance = load_agent(outputs.AGENTS / curriculum, outputs.ENCODERS)
         env, policy = make_guided_env(languages, guidance), policy_of(model)
         if condition != AGENT:
             env = Ablation(env, condition, guidance)
@@ -98,13 +98,13 @@ def main(argv: list[str] | None = None) -> None:
     curriculum = argv[0]
     languages = params.curricula[curriculum]
     settings = params.evaluate
-    record = agent_record(paths.AGENTS / curriculum)  # a missing agent fails here, before any flight
+    record = agent_record(outputs.AGENTS / curriculum)  # a missing agent fails here, before any flight
     suites = curriculum_suites(
         languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
     )
     paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
 
-    report, data = paths.EVAL_REPORT / curriculum, paths.EVAL_EPISODES / curriculum
+    report, data = outputs.EVAL_REPORT / curriculum, outputs.EVAL_EPISODES / curriculum
     for folder in (report, data):
         if folder.exists():
             shutil.rmtree(folder)
@@ -160,4 +160,4 @@ def _interval(ci: list[float]) -> str:
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

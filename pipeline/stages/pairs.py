@@ -17,7 +17,7 @@ from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_ta
 from pipeline.lexicon import default_lexicon
 from pipeline.params import SPLITS, PairsParams, load_params
 from pipeline.regions import REGIONS
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 
 
 def assign_splits(frame_ids: np.ndarray, regions: np.ndarray, shares: dict[str, float], rng) -> dict[int, str]:
@@ -92,11 +92,11 @@ def build_pairs(frames: pa.Table, params: PairsParams, seed: int) -> pa.Table:
 
 def main() -> None:
     params = load_params()
-    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect")
+    frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect")
     table = build_pairs(frames, params.pairs, params.seed)
-    write_table(table, paths.PAIRS_FILE, PAIRS_SCHEMA)
-    print(f"pairs: {table.num_rows} pairs ({len(params.pairs.languages)} languages) in {paths.PAIRS_FILE}")
+    write_table(table, outputs.PAIRS_FILE, PAIRS_SCHEMA)
+    print(f"pairs: {table.num_rows} pairs ({len(params.pairs.languages)} languages) in {outputs.PAIRS_FILE}")
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from pathlib import Path as FilePath
+from pathlib import Path
 
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
 import pandas as pd
@@ -24,7 +24,7 @@ from pipeline.flight import flight_images, fly, write_gif
 from pipeline.params import Params, load_params
 from pipeline.plots import save_figure
 from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 from pipeline.stages.evaluate import EPISODES_FILE, metrics_file
 
 CURVES = ("success_rate", "mean_reward", "completion", "mean_length")
@@ -32,7 +32,7 @@ PAD_HALF_WIDTH = 2.0  # LunarLander's helipad: 2 of its 10 terrain chunks of 2 w
 CURVE_TABLE_ROWS = 12  # rows of the training-curve table on the page (the TSVs have them all)
 
 
-def read_json(file: FilePath, made_by: str) -> dict:
+def read_json(file: Path, made_by: str) -> dict:
     if not file.exists():
         raise FileNotFoundError(
             f"{file} does not exist; it is made by the '{made_by}' stage: run `dvc repro {made_by}`"
@@ -42,7 +42,7 @@ def read_json(file: FilePath, made_by: str) -> dict:
 
 def training_curves(curriculum: str) -> pd.DataFrame:
     """The training-time evaluations of a curriculum: step and each curve of :data:`CURVES`."""
-    folder = paths.TRAINING_REPORT / curriculum / "plots" / "metrics" / "eval"
+    folder = outputs.TRAINING_REPORT / curriculum / "plots" / "metrics" / "eval"
     curves = None
     for name in CURVES:
         file = folder / f"{name}.tsv"
@@ -53,7 +53,7 @@ def training_curves(curriculum: str) -> pd.DataFrame:
     return curves
 
 
-def plot_training(curves: dict[str, pd.DataFrame], file: FilePath) -> None:
+def plot_training(curves: dict[str, pd.DataFrame], file: Path) -> None:
     figure, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     for curriculum, frame in curves.items():
         axes[0].plot(frame.step, frame.success_rate, marker=".", label=curriculum)
@@ -69,7 +69,7 @@ def plot_training(curves: dict[str, pd.DataFrame], file: FilePath) -> None:
 PANEL_COLUMNS = 10  # small multiples: at most this many paths a row
 
 
-def plot_trajectories(episodes: pd.DataFrame, entries: list, title: str, file: FilePath) -> None:
+def plot_trajectories(episodes: pd.DataFrame, entries: list, title: str, file: Path) -> None:
     """Small multiples, one panel per path: the 3x3 grid, the path's waypoints joined in order
     (grey), and every episode's trajectory: green a faithful success, orange a success off the
     path, red dotted a failure."""
@@ -137,16 +137,16 @@ def gif_flight(episodes: pd.DataFrame) -> pd.Series:
     return (successes if len(successes) else episodes).sort_values(["path_number", "episode"]).iloc[0]
 
 
-def curriculum_section(params: Params, curriculum: str, figures: FilePath) -> tuple[list[str], list[str]]:
+def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[list[str], list[str]]:
     """(headline table rows, page section) of one curriculum; draws its figures."""
     languages = params.curricula[curriculum]
     made_by = f"evaluate@{curriculum}"
     summaries = {c: read_json(metrics_file(curriculum, c), made_by) for c in (AGENT, PILOT, *ABLATIONS)}
-    rows = pd.read_csv(paths.EVAL_REPORT / curriculum / "paths.csv")
-    table = read_table(paths.EVAL_EPISODES / curriculum / EPISODES_FILE, EPISODES_SCHEMA, made_by)
+    rows = pd.read_csv(outputs.EVAL_REPORT / curriculum / "paths.csv")
+    table = read_table(outputs.EVAL_EPISODES / curriculum / EPISODES_FILE, EPISODES_SCHEMA, made_by)
     episodes = table.to_pandas()
     agent_episodes = episodes[episodes.condition == AGENT]
-    model, record, guidance = load_agent(paths.AGENTS / curriculum, paths.ENCODERS)
+    model, record, guidance = load_agent(outputs.AGENTS / curriculum, outputs.ENCODERS)
     holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
 
     headline, section = [], [f"## The {curriculum} agent ({', '.join(languages)})", ""]
@@ -199,11 +199,11 @@ def curriculum_section(params: Params, curriculum: str, figures: FilePath) -> tu
 
 def main() -> None:
     params = load_params()
-    figures = paths.FIGURES
+    figures = outputs.FIGURES
     if figures.exists():
         shutil.rmtree(figures)
     figures.mkdir(parents=True)
-    embeddings = read_json(paths.EMBEDDINGS_REPORT / "metrics.json", "embedding_report")
+    embeddings = read_json(outputs.EMBEDDINGS_REPORT / "metrics.json", "embedding_report")
 
     headline = [
         "| agent | suite | paths | episodes | paper reward | reward (mean ± std) | success | faithful | off path "
@@ -216,7 +216,7 @@ def main() -> None:
         headline += rows
         sections += section
         curves[curriculum] = training_curves(curriculum)
-        records[curriculum] = read_json(paths.AGENTS / curriculum / "agent.json", f"train_agent@{curriculum}")
+        records[curriculum] = read_json(outputs.AGENTS / curriculum / "agent.json", f"train_agent@{curriculum}")
     plot_training(curves, figures / "training.png")
 
     curve_lines = [
@@ -285,9 +285,9 @@ def main() -> None:
             "",
         ]
     )
-    paths.REPORT.write_text(page, encoding="utf-8")
-    print(f"report: wrote {paths.REPORT} and {len(list(figures.iterdir()))} figures")
+    outputs.REPORT.write_text(page, encoding="utf-8")
+    print(f"report: wrote {outputs.REPORT} and {len(list(figures.iterdir()))} figures")
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

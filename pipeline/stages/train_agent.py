@@ -6,18 +6,25 @@
   made it: algo, settings, encoder checksum, steps, wall time, machine);
 * ``reports/training/<curriculum>/``: dvclive evaluation and training curves against env steps
   (reward, episode length, success rate: the paper's Figure 7, as DVC plots);
-* ``models/checkpoints/<curriculum>/`` (not a DVC output, git-ignored): a checkpoint with the replay
-  buffer every ``training.checkpoint_every`` steps; an interrupted run resumes from it instead of
-  starting over, a finished run removes it.
+* ``models/checkpoints/<curriculum>/`` (not a DVC output, git-ignored): a checkpoint every
+  ``training.checkpoint_every`` steps (``pipeline.agents.Checkpoint``); a run killed at any moment
+  resumes from the last one and ends as if never stopped (weights, curves, evaluation); a finished
+  run removes them. With the environment variable ``GUIDED_LANDER_CHECKPOINTS`` set, they go to
+  ``$GUIDED_LANDER_CHECKPOINTS/<curriculum>-<run>`` instead (``<run>``: a hash of everything that
+  defines the run), outside the workspace: what lets a killed ``dvc exp run --queue`` experiment,
+  whose temporary workspace DVC deletes, resume when it is queued again.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import shutil
 import sys
 import time
 from dataclasses import asdict
+from pathlib import Path
 
 import torch
 from dvclive import Live
@@ -38,7 +45,19 @@ from pipeline.evaluation import route_generator
 from pipeline.guidance import Guidance
 from pipeline.machine import machine_description, use_torch_threads
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
+
+CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
+
+
+def checkpoint_folder(default: Path, curriculum: str, run: dict) -> Path:
+    """Where the run's checkpoints go: ``default``, or a folder of its own (named for the curriculum
+    and a hash of ``run``) under ``$GUIDED_LANDER_CHECKPOINTS`` when that is set."""
+    shared = os.environ.get(CHECKPOINTS_VARIABLE)
+    if not shared:
+        return default
+    digest = hashlib.sha256(json.dumps(run, sort_keys=True).encode()).hexdigest()[:12]
+    return Path(shared).expanduser() / f"{curriculum}-{digest}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -51,9 +70,9 @@ def main(argv: list[str] | None = None) -> None:
     settings = params.algos[params.algo]
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]
-    guidance = Guidance(paths.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
+    guidance = Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
 
-    out, report, checkpoints = paths.agent_dirs(curriculum)
+    out, report, checkpoints = outputs.agent_dirs(curriculum)
     for folder in (out, report):
         if folder.exists():
             shutil.rmtree(folder)
@@ -91,18 +110,29 @@ def main(argv: list[str] | None = None) -> None:
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }
-    model = resume(checkpoints, run, params.algo, settings.backend, env)
-    if model is not None:
-        print(f"train_agent: resuming {curriculum} from a checkpoint at {model.num_timesteps} steps")
+    checkpoints = checkpoint_folder(checkpoints, curriculum, run)
+    resumed = resume(checkpoints, run, params.algo, settings.backend, env)
+    if resumed is not None:
+        print(f"train_agent: resuming {curriculum} from a checkpoint at {resumed.step} steps")
+        model = resumed.model
     else:
+        Checkpoint(checkpoints, training.checkpoint_every, run).clear()  # another run's, if any
         model = make_model(params.algo, settings, env, params.seed)
-    checkpoint = Checkpoint(checkpoints, params.training.checkpoint_every, run)
 
     started = time.perf_counter()
     done_before = model.num_timesteps
     with Live(str(report), dvcyaml=None, save_dvc_exp=False, report=None) as live:
         evaluation = GuidedEvalCallback(
-            make_guided_env(languages, guidance), params.training.eval_every, params.training.eval_episodes, live
+            make_guided_env(languages, guidance), training.eval_every, training.eval_episodes, live
+        )
+        if resumed is not None:
+            evaluation.restore(resumed.history)
+        checkpoint = Checkpoint(
+            checkpoints,
+            training.checkpoint_every,
+            run,
+            history=evaluation.history,
+            random_state=resumed.random_state if resumed is not None else None,
         )
         model.learn(
             total_timesteps=max(steps - done_before, 0),
@@ -132,4 +162,4 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

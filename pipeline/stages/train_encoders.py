@@ -22,11 +22,11 @@ import torch
 from dvclive import Live
 from tqdm import tqdm
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, load_frames, read_table
+from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, load_frames, read_table
 from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, ImageEncoder
 from pipeline.machine import use_torch_threads
 from pipeline.params import EncodersParams, load_params
-from pipeline.stages import paths
+from pipeline.stages import outputs, run_stage
 
 
 @dataclass
@@ -126,24 +126,24 @@ def train(data: PairData, params: EncodersParams, seed: int, live: Live | None =
 def main() -> None:
     params = load_params()
     use_torch_threads()
-    frames = read_table(paths.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
-    pairs = read_table(paths.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas()
-    data = pair_data(pairs, frames, load_frames(frames, paths.RAW), encoder_config(params.encoders))
-    for out in (paths.ENCODERS, paths.ENCODERS_REPORT):
+    frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
+    pairs = check_pairs(read_table(outputs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas(), frames)
+    data = pair_data(pairs, frames, load_frames(frames, outputs.RAW), encoder_config(params.encoders))
+    for out in (outputs.ENCODERS, outputs.ENCODERS_REPORT):
         if out.exists():
             shutil.rmtree(out)
-    with Live(str(paths.ENCODERS_REPORT), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+    with Live(str(outputs.ENCODERS_REPORT), dvcyaml=None, save_dvc_exp=False, report=None) as live:
         model, summary = train(data, params.encoders, params.seed, live)
         live.summary.update(
             {"best_epoch": summary["best_epoch"], "best_validation_loss": summary["best_validation_loss"]}
         )
-    model.save(paths.ENCODERS)
-    (paths.ENCODERS_REPORT / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    model.save(outputs.ENCODERS)
+    (outputs.ENCODERS_REPORT / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print(
         f"train_encoders: best epoch {summary['best_epoch']} of {summary['epochs_run']}, "
-        f"validation loss {summary['best_validation_loss']:.4f}, {summary['wall_time_s']} s -> {paths.ENCODERS}"
+        f"validation loss {summary['best_validation_loss']:.4f}, {summary['wall_time_s']} s -> {outputs.ENCODERS}"
     )
 
 
 if __name__ == "__main__":
-    main()
+    run_stage(main)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -106,27 +106,36 @@ def _name_sections(params: Params) -> Params:
     return params
 
 
+def limits(
+    low: float | None = None, high: float | None = None, *, choices: tuple[str, ...] | None = None, default=MISSING
+):
+    """A params field's allowed values, declared once beside it: a number in [``low``, ``high``] (an
+    ``int`` field: an integer), or one of ``choices``. The reader checks every value against them."""
+    metadata = {"low": low, "high": high, "choices": choices}
+    return field(metadata=metadata) if default is MISSING else field(default=default, metadata=metadata)
+
+
 @dataclass(frozen=True)
 class CollectParams(_Recorded):
-    episodes: int
+    episodes: int = limits(1)
     """Episodes the scripted pilot flies, cycling through ``routes``."""
-    frames_per_region: int
+    frames_per_region: int = limits(1)
     """Frames kept per region (balanced sampling)."""
-    frame_every: int
+    frame_every: int = limits(1)
     """Only every n-th step of an episode is a candidate frame (neighbouring frames look alike)."""
-    noise: float
+    noise: float = limits(0.0)
     """Standard deviation of the pilot's action noise (diverse positions, tilts, flames)."""
-    boundary_margin: float
+    boundary_margin: float = limits(0.0)
     """World units a frame's lander must be from every region border (clear labels, as a person
     labelling snapshots would choose; 0.3 units is 4.5 pixels of the 200 x 300 frame)."""
-    routes: tuple[str, ...]
+    routes: tuple[str, ...] = limits()
     """Instructions the pilot flies; together they must visit all 9 regions."""
 
 
 @dataclass(frozen=True)
 class PairsParams(_Recorded):
     languages: tuple[str, ...]
-    per_language: int
+    per_language: int = limits(2)
     """Image-text pairs per language, half true and half false (the paper: 876)."""
     split: dict[str, float]
     """Share of frames in each of train, validation, test."""
@@ -134,21 +143,21 @@ class PairsParams(_Recorded):
 
 @dataclass(frozen=True)
 class DataReportParams(_Recorded):
-    samples: int
+    samples: int = limits(2)
     """Sample pairs shown in the picture, half true and half false."""
 
 
 @dataclass(frozen=True)
 class EncodersParams(_Recorded):
-    embedding_dim: int
-    downsample: int
+    embedding_dim: int = limits(1)
+    downsample: int = limits(1, MAX_DOWNSAMPLE)
     """Area-pooling factor the CNN applies to the 200 x 300 frame first."""
-    epochs: int
-    batch_size: int
-    learning_rate: float
-    margin: float
+    epochs: int = limits(1)
+    batch_size: int = limits(1)
+    learning_rate: float = limits(1e-12)
+    margin: float = limits(-1.0, 1.0)
     """``CosineEmbeddingLoss`` margin: false pairs are pushed below this cosine."""
-    patience: int
+    patience: int = limits(1)
     """Stop after this many epochs without a better validation loss."""
 
 
@@ -175,21 +184,21 @@ class AlgoParams(_Recorded):
 
 @dataclass(frozen=True)
 class TrainingParams(_Recorded):
-    eval_every: int
+    eval_every: int = limits(1)
     """Env steps between evaluations on the curriculum's paths."""
-    eval_episodes: int
-    checkpoint_every: int
+    eval_episodes: int = limits(1)
+    checkpoint_every: int = limits(1)
     """Env steps between checkpoints (model and replay buffer) that an interrupted run resumes from."""
-    shaping: float = 0.0
+    shaping: float = limits(0.0, default=0.0)
     """Training reward only: the paper's plus this much per world unit of progress along the path
     (``pipeline.shaping``); 0 trains on the paper's reward."""
-    landing_shaping: float = 0.0
+    landing_shaping: float = limits(0.0, default=0.0)
     """Training reward only: once the pad is the target, this much per world unit of the final
     approach's distance from the pad's center line (``pipeline.shaping``); 0: no such term."""
-    shaping_form: str = "discounted"
+    shaping_form: str = limits(choices=SHAPING_FORMS, default="discounted")
     """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
     policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""
-    part_way: float = 0.0
+    part_way: float = limits(0.0, 1.0, default=0.0)
     """Share of training episodes that start part way along their path, at a random waypoint
     between the first and the last, in its region (``pipeline.env``); 0: all start at top center."""
 
@@ -198,35 +207,36 @@ class TrainingParams(_Recorded):
 class GenerateParams(_Recorded):
     """A curriculum's ``generate`` section: each training episode flies a freshly drawn route."""
 
-    min_waypoints: int
-    max_waypoints: int
+    min_waypoints: int = limits(MIN_WAYPOINTS, MAX_WAYPOINTS)
+    max_waypoints: int = limits(MIN_WAYPOINTS, MAX_WAYPOINTS)
     """Route length, the start and the landing included (``pipeline.routes``: 3 to 8)."""
 
 
 @dataclass(frozen=True)
 class HoldoutParams(_Recorded):
-    paths: int
+    paths: int = limits(1, MAX_HOLDOUT_PATHS)
     """Paths of the generated ``holdout`` suite (``pipeline.evaluation.holdout_suite``)."""
-    episodes: int
+    episodes: int = limits(1, MAX_EPISODES_PER_PATH)
     """Episodes flown per holdout path."""
-    seed: int
+    seed: int = limits(0, MAX_SEED)
     """The suite's own seed: its paths are the same whatever the pipeline's ``seed``."""
 
 
 @dataclass(frozen=True)
 class EvaluateParams(_Recorded):
-    episodes: int
+    episodes: int = limits(1, MAX_EPISODES_PER_PATH)
     """Episodes flown per path, deterministic actions, seeds disjoint from training's."""
     suites: dict[str, tuple[str, ...]]
     """Curriculum -> the evaluation suites its agent flies besides ``seen`` (its training paths)."""
-    ablation_episodes: int
+    ablation_episodes: int = limits(1, MAX_EPISODES_PER_PATH)
     """Episodes per path of each ablation of the agent (text or frame embedding taken away)."""
     holdout: HoldoutParams
 
 
 @dataclass(frozen=True)
 class Params(_Recorded):
-    seed: int
+    seed: int = limits(0, MAX_SEED)
+    """Drives every random source: the same seed gives the same data bytes and the same metrics."""
     collect: CollectParams
     pairs: PairsParams
     data_report: DataReportParams
@@ -242,9 +252,12 @@ class Params(_Recorded):
 
 
 class _Section:
-    """Reads one section of the params document, naming ``section.key`` in every error."""
+    """Reads one section of the params document, naming ``section.key`` in every error. Its keys
+    are those given, or the fields of a params class."""
 
-    def __init__(self, document: Mapping[str, Any], name: str, keys: tuple[str, ...]) -> None:
+    def __init__(self, document: Mapping[str, Any], name: str, keys: tuple[str, ...] | type) -> None:
+        if isinstance(keys, type):
+            keys = tuple(f.name for f in fields(keys))
         self.name = name
         value = document.get(name)
         if not isinstance(value, Mapping):
@@ -267,11 +280,42 @@ class _Section:
             raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be an integer {allowed}, not {value!r}")
         return value
 
-    def number(self, key: str, minimum: float = 0.0) -> float:
+    def number(self, key: str, minimum: float = 0.0, maximum: float | None = None) -> float:
         value = self.get(key)
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value < minimum:
-            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be a number >= {minimum}, not {value!r}")
+        number = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+        if not number or value < minimum or (maximum is not None and value > maximum):
+            allowed = f">= {minimum}" if maximum is None else f"in [{minimum}, {maximum}]"
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' must be a number {allowed}, not {value!r}")
         return float(value)
+
+    def choice(self, key: str, choices: tuple[str, ...]) -> str:
+        value = self.get(key)
+        if value not in choices:
+            raise ParamsError(f"{PARAMS_FILE}: '{self.name}.{key}' is {value!r}; valid: {', '.join(choices)}")
+        return value
+
+    def read(self, cls: type, **given: Any):
+        """An instance of the params class ``cls``: each field not ``given`` read from this section
+        and checked against its declared :func:`limits` (a field with a default may be left out)."""
+        values = dict(given)
+        for spec in fields(cls):
+            if spec.name in values:
+                continue
+            if spec.name not in self.values and spec.default is not MISSING:
+                values[spec.name] = spec.default
+                continue
+            low, high, choices = (spec.metadata.get(k) for k in ("low", "high", "choices"))
+            if choices is not None:
+                values[spec.name] = self.choice(spec.name, choices)
+            elif spec.type == "int":
+                values[spec.name] = self.integer(spec.name, 0 if low is None else low, high)
+            elif spec.type == "float":
+                values[spec.name] = self.number(spec.name, 0.0 if low is None else low, high)
+            elif spec.type == "tuple[str, ...]":
+                values[spec.name] = self.strings(spec.name)
+            else:
+                raise TypeError(f"{cls.__name__}.{spec.name}: no reader for {spec.type}")
+        return cls(**values)
 
     def strings(self, key: str) -> tuple[str, ...]:
         value = self.get(key)
@@ -285,21 +329,19 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     if not isinstance(document, Mapping):
         raise ParamsError(f"{PARAMS_FILE} must be a mapping of sections")
     seed = document.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
-        raise ParamsError(f"{PARAMS_FILE}: 'seed' must be an integer in [0, {MAX_SEED}], not {seed!r}")
+    low, high = (next(f for f in fields(Params) if f.name == "seed").metadata[k] for k in ("low", "high"))
+    if isinstance(seed, bool) or not isinstance(seed, int) or not low <= seed <= high:
+        raise ParamsError(f"{PARAMS_FILE}: 'seed' must be an integer in [{low}, {high}], not {seed!r}")
     lexicon = default_lexicon()
 
-    collect = _Section(
-        document, "collect", ("episodes", "frames_per_region", "frame_every", "noise", "boundary_margin", "routes")
-    )
-    routes = collect.strings("routes")
-    for route in routes:
+    collect = _Section(document, "collect", CollectParams).read(CollectParams)
+    for route in collect.routes:
         try:
             lexicon.parse(route)
         except InstructionError as error:
             raise ParamsError(f"{PARAMS_FILE}: 'collect.routes' has an invalid path: {error}") from None
 
-    pairs = _Section(document, "pairs", ("languages", "per_language", "split"))
+    pairs = _Section(document, "pairs", PairsParams)
     languages = pairs.strings("languages")
     unknown = [code for code in languages if code not in lexicon.languages]
     if unknown or len(set(languages)) != len(languages):
@@ -315,7 +357,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     if not math.isclose(sum(shares.values()), 1.0, abs_tol=1e-9) or min(shares.values()) <= 0:
         raise ParamsError(f"{PARAMS_FILE}: 'pairs.split' shares must be positive and sum to 1, not {shares}")
 
-    per_language = pairs.integer("per_language", 2)
+    per_language = pairs.read(PairsParams, languages=languages, split=shares).per_language
     if per_language % 2:
         raise ParamsError(
             f"{PARAMS_FILE}: 'pairs.per_language' must be even (half true, half false), not {per_language}"
@@ -332,14 +374,14 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         entry = _Section(curricula_section, str(name), ("languages", "generate"))
         languages_of = entry.strings("languages")
         if "generate" in entry.values:
-            generate = _Section(
-                {f"curricula.{name}.generate": entry.get("generate")},
-                f"curricula.{name}.generate",
-                ("min_waypoints", "max_waypoints"),
-            )
-            low = generate.integer("min_waypoints", MIN_WAYPOINTS, MAX_WAYPOINTS)
-            high = generate.integer("max_waypoints", low, MAX_WAYPOINTS)
-            generated[str(name)] = GenerateParams(min_waypoints=low, max_waypoints=high)
+            key = f"curricula.{name}.generate"
+            generate = _Section({key: entry.get("generate")}, key, GenerateParams).read(GenerateParams)
+            if generate.max_waypoints < generate.min_waypoints:
+                raise ParamsError(
+                    f"{PARAMS_FILE}: '{key}.max_waypoints' must be at least min_waypoints "
+                    f"({generate.min_waypoints}), not {generate.max_waypoints}"
+                )
+            generated[str(name)] = generate
         unknown = [code for code in languages_of if code not in lexicon.languages]
         if unknown:
             raise ParamsError(
@@ -348,36 +390,10 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             )
         curricula[str(name)] = languages_of
     algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
-    training = _Section(
-        document,
-        "training",
-        ("eval_every", "eval_episodes", "checkpoint_every", "shaping", "landing_shaping", "shaping_form", "part_way"),
-    )
-    shaping_form = training.values.get("shaping_form", "discounted")
-    if shaping_form not in SHAPING_FORMS:
-        raise ParamsError(
-            f"{PARAMS_FILE}: 'training.shaping_form' is {shaping_form!r}; valid forms: {', '.join(SHAPING_FORMS)}"
-        )
-    part_way = training.number("part_way") if "part_way" in training.values else 0.0
-    if part_way > 1:
-        raise ParamsError(f"{PARAMS_FILE}: 'training.part_way' is a share of episodes in [0, 1], not {part_way}")
+    training = _Section(document, "training", TrainingParams).read(TrainingParams)
 
-    evaluate = _Section(document, "evaluate", ("episodes", "ablation_episodes", "holdout", "suites"))
-    holdout = _Section({"evaluate.holdout": evaluate.get("holdout")}, "evaluate.holdout", ("paths", "episodes", "seed"))
-    counts = {
-        "evaluate.episodes": evaluate.integer("episodes", 1),
-        "evaluate.ablation_episodes": evaluate.integer("ablation_episodes", 1),
-        "evaluate.holdout.episodes": holdout.integer("episodes", 1),
-    }
-    for key, count in counts.items():
-        if count > MAX_EPISODES_PER_PATH:
-            raise ParamsError(f"{PARAMS_FILE}: '{key}' must be at most {MAX_EPISODES_PER_PATH}, not {count}")
-    episodes = counts["evaluate.episodes"]
-    holdout_paths = holdout.integer("paths", 1)
-    if holdout_paths > MAX_HOLDOUT_PATHS:
-        raise ParamsError(
-            f"{PARAMS_FILE}: 'evaluate.holdout.paths' must be at most {MAX_HOLDOUT_PATHS}, not {holdout_paths}"
-        )
+    evaluate = _Section(document, "evaluate", EvaluateParams)
+    holdout = _Section({"evaluate.holdout": evaluate.get("holdout")}, "evaluate.holdout", HoldoutParams)
     suites_section = _Section({"evaluate.suites": evaluate.get("suites")}, "evaluate.suites", tuple(curricula))
     suites = {}
     for name in curricula:
@@ -389,57 +405,18 @@ def parse_params(document: Mapping[str, Any]) -> Params:
             )
         suites[name] = tuple(listed)
 
-    report = _Section(document, "data_report", ("samples",))
-    encoders = _Section(
-        document,
-        "encoders",
-        ("embedding_dim", "downsample", "epochs", "batch_size", "learning_rate", "margin", "patience"),
-    )
-    margin = encoders.number("margin", minimum=-1.0)
-    if margin > 1.0:
-        raise ParamsError(f"{PARAMS_FILE}: 'encoders.margin' must be a cosine in [-1, 1], not {margin}")
     params = Params(
         seed=seed,
-        collect=CollectParams(
-            episodes=collect.integer("episodes", 1),
-            frames_per_region=collect.integer("frames_per_region", 1),
-            frame_every=collect.integer("frame_every", 1),
-            noise=collect.number("noise"),
-            boundary_margin=collect.number("boundary_margin"),
-            routes=routes,
-        ),
+        collect=collect,
         pairs=PairsParams(languages=languages, per_language=per_language, split=shares),
-        data_report=DataReportParams(samples=report.integer("samples", 2)),
-        encoders=EncodersParams(
-            embedding_dim=encoders.integer("embedding_dim", 1),
-            downsample=encoders.integer("downsample", 1, MAX_DOWNSAMPLE),
-            epochs=encoders.integer("epochs", 1),
-            batch_size=encoders.integer("batch_size", 1),
-            learning_rate=encoders.number("learning_rate", minimum=1e-12),
-            margin=margin,
-            patience=encoders.integer("patience", 1),
-        ),
+        data_report=_Section(document, "data_report", DataReportParams).read(DataReportParams),
+        encoders=_Section(document, "encoders", EncodersParams).read(EncodersParams),
         algo=algo,
         curricula=curricula,
         generated=generated,
         algos=algos,
-        training=TrainingParams(
-            eval_every=training.integer("eval_every", 1),
-            eval_episodes=training.integer("eval_episodes", 1),
-            checkpoint_every=training.integer("checkpoint_every", 1),
-            shaping=training.number("shaping"),
-            landing_shaping=training.number("landing_shaping"),
-            shaping_form=shaping_form,
-            part_way=part_way,
-        ),
-        evaluate=EvaluateParams(
-            episodes=episodes,
-            suites=suites,
-            ablation_episodes=counts["evaluate.ablation_episodes"],
-            holdout=HoldoutParams(
-                paths=holdout_paths, episodes=counts["evaluate.holdout.episodes"], seed=holdout.integer("seed")
-            ),
-        ),
+        training=training,
+        evaluate=evaluate.read(EvaluateParams, suites=suites, holdout=holdout.read(HoldoutParams)),
     )
     return _name_sections(params)
 

@@ -25,9 +25,9 @@ def test_the_default_params_are_valid():
         ({"ddpg": {"hyperparameters": {"batch_size": "big"}}}, "'ddpg.hyperparameters.batch_size' must be a number"),
         (
             {"evaluate": {"holdout": {"paths": 0, "episodes": 1, "seed": 1}}},
-            "'evaluate.holdout.paths' must be an integer >= 1",
+            r"'evaluate.holdout.paths' must be an integer in \[1, 500\]",
         ),
-        ({"evaluate": {"ablation_episodes": 1001}}, "'evaluate.ablation_episodes' must be at most 1000"),
+        ({"evaluate": {"ablation_episodes": 1001}}, r"'evaluate.ablation_episodes' must be an integer in \[1, 1000\]"),
         ({"seed": "zero"}, "'seed' must be an integer"),
         ({"collect": {"episodes": 0}}, "'collect.episodes' must be an integer >= 1"),
         ({"collect": {"noise": "high"}}, "'collect.noise' must be a number"),
@@ -38,6 +38,16 @@ def test_the_default_params_are_valid():
         ({"pairs": {"split": {"train": 0.8, "validation": 0.1}}}, "'pairs.split' must give a share for each of"),
         ({"pairs": {"split": {"train": 0.8, "validation": 0.3, "test": 0.1}}}, "sum to 1"),
         ({"data_report": "none"}, "section 'data_report' is missing or not a mapping"),
+        ({"training": {"part_way": 1.5}}, r"'training.part_way' must be a number in \[0.0, 1.0\], not 1.5"),
+        ({"encoders": {"margin": 2}}, r"'encoders.margin' must be a number in \[-1.0, 1.0\]"),
+        (
+            {"curricula": {"telugu": {"languages": ["te"], "generate": {"min_waypoints": 6, "max_waypoints": 4}}}},
+            "'curricula.telugu.generate.max_waypoints' must be at least min_waypoints",
+        ),
+        (
+            {"curricula": {"telugu": {"languages": ["te"], "generate": {"min_waypoints": 2, "max_waypoints": 4}}}},
+            r"'curricula.telugu.generate.min_waypoints' must be an integer in \[3, 8\]",
+        ),
     ],
 )
 def test_invalid_params_name_the_key_and_the_allowed_values(default_params_document, overrides, message):
@@ -76,3 +86,17 @@ def test_without_the_variable_nothing_is_recorded(monkeypatch):
     monkeypatch.setattr(params_module, "_read_keys", None)
     assert params_module.load_params(ROOT / "params.yaml").collect.episodes > 0
     assert params_module._read_keys is None
+
+
+def test_every_number_in_the_params_has_its_limits_declared_with_its_field():
+    import dataclasses
+
+    import pipeline.params as params_module
+
+    sections = [c for c in vars(params_module).values() if isinstance(c, type) and c.__name__.endswith("Params")]
+    numeric = [(c.__name__, f) for c in sections if dataclasses.is_dataclass(c) for f in dataclasses.fields(c)]
+    numeric = [(name, f) for name, f in numeric if f.type in ("int", "float")]
+    assert len(numeric) > 20
+    undeclared = [f"{name}.{f.name}" for name, f in numeric if f.metadata.get("low") is None]
+    # AlgoParams is read by its own reader (steps per curriculum, hyperparameters against the classes).
+    assert [key for key in undeclared if not key.startswith("AlgoParams.")] == []

@@ -177,5 +177,5 @@ def test_an_unknown_shaping_form_names_the_valid_ones(default_params_document):
     from pipeline.params import ParamsError, parse_params
 
     document = {**default_params_document, "training": {**default_params_document["training"], "shaping_form": "x"}}
-    with pytest.raises(ParamsError, match="'training.shaping_form' is 'x'; valid forms: discounted, undiscounted"):
+    with pytest.raises(ParamsError, match="'training.shaping_form' is 'x'; valid: discounted, undiscounted"):
         parse_params(document)

@@ -441,141 +441,30 @@ RESERVED_HYPERPARAMETERS = frozenset(
 # The keyword arguments of each algorithm's class in each backend that ``hyperparameters`` may give:
 # the class's own less the reserved ones. Written out so that params are checked before any stage
 # imports SB3 or JAX; a test checks them against the classes' signatures.
+_OFF_POLICY = frozenset(
+    {"batch_size", "buffer_size", "device", "gamma", "gradient_steps", "learning_rate", "learning_starts"}
+    | {"n_steps", "replay_buffer_class", "replay_buffer_kwargs", "tau", "tensorboard_log", "train_freq"}
+)
+_SAC = _OFF_POLICY | {
+    "ent_coef",
+    "sde_sample_freq",
+    "stats_window_size",
+    "target_entropy",
+    "use_sde",
+    "use_sde_at_warmup",
+}
+_PPO = frozenset(
+    {"batch_size", "clip_range", "clip_range_vf", "device", "ent_coef", "gae_lambda", "gamma", "learning_rate"}
+    | {"max_grad_norm", "n_epochs", "n_steps", "normalize_advantage", "rollout_buffer_class", "rollout_buffer_kwargs"}
+    | {"sde_sample_freq", "target_kl", "tensorboard_log", "use_sde", "vf_coef"}
+)
 HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
-    ("sac", "sb3"): frozenset(
-        {
-            "batch_size",
-            "buffer_size",
-            "device",
-            "ent_coef",
-            "gamma",
-            "gradient_steps",
-            "learning_rate",
-            "learning_starts",
-            "n_steps",
-            "optimize_memory_usage",
-            "replay_buffer_class",
-            "replay_buffer_kwargs",
-            "sde_sample_freq",
-            "stats_window_size",
-            "target_entropy",
-            "target_update_interval",
-            "tau",
-            "tensorboard_log",
-            "train_freq",
-            "use_sde",
-            "use_sde_at_warmup",
-        }
-    ),
-    ("sac", "sbx"): frozenset(
-        {
-            "batch_size",
-            "buffer_size",
-            "device",
-            "ent_coef",
-            "gamma",
-            "gradient_steps",
-            "learning_rate",
-            "learning_starts",
-            "n_steps",
-            "param_resets",
-            "policy_delay",
-            "qf_learning_rate",
-            "replay_buffer_class",
-            "replay_buffer_kwargs",
-            "sde_sample_freq",
-            "stats_window_size",
-            "target_entropy",
-            "tau",
-            "tensorboard_log",
-            "train_freq",
-            "use_sde",
-            "use_sde_at_warmup",
-        }
-    ),
-    ("ppo", "sb3"): frozenset(
-        {
-            "batch_size",
-            "clip_range",
-            "clip_range_vf",
-            "device",
-            "ent_coef",
-            "gae_lambda",
-            "gamma",
-            "learning_rate",
-            "max_grad_norm",
-            "n_epochs",
-            "n_steps",
-            "normalize_advantage",
-            "rollout_buffer_class",
-            "rollout_buffer_kwargs",
-            "sde_sample_freq",
-            "stats_window_size",
-            "target_kl",
-            "tensorboard_log",
-            "use_sde",
-            "vf_coef",
-        }
-    ),
-    ("ppo", "sbx"): frozenset(
-        {
-            "batch_size",
-            "clip_range",
-            "clip_range_vf",
-            "device",
-            "ent_coef",
-            "gae_lambda",
-            "gamma",
-            "learning_rate",
-            "max_grad_norm",
-            "n_epochs",
-            "n_steps",
-            "normalize_advantage",
-            "rollout_buffer_class",
-            "rollout_buffer_kwargs",
-            "sde_sample_freq",
-            "target_kl",
-            "tensorboard_log",
-            "use_sde",
-            "vf_coef",
-        }
-    ),
-    ("ddpg", "sb3"): frozenset(
-        {
-            "batch_size",
-            "buffer_size",
-            "device",
-            "gamma",
-            "gradient_steps",
-            "learning_rate",
-            "learning_starts",
-            "n_steps",
-            "optimize_memory_usage",
-            "replay_buffer_class",
-            "replay_buffer_kwargs",
-            "tau",
-            "tensorboard_log",
-            "train_freq",
-        }
-    ),
-    ("ddpg", "sbx"): frozenset(
-        {
-            "batch_size",
-            "buffer_size",
-            "device",
-            "gamma",
-            "gradient_steps",
-            "learning_rate",
-            "learning_starts",
-            "n_steps",
-            "qf_learning_rate",
-            "replay_buffer_class",
-            "replay_buffer_kwargs",
-            "tau",
-            "tensorboard_log",
-            "train_freq",
-        }
-    ),
+    ("sac", "sb3"): _SAC | {"optimize_memory_usage", "target_update_interval"},
+    ("sac", "sbx"): _SAC | {"param_resets", "policy_delay", "qf_learning_rate"},
+    ("ppo", "sb3"): _PPO | {"stats_window_size"},
+    ("ppo", "sbx"): _PPO,
+    ("ddpg", "sb3"): _OFF_POLICY | {"optimize_memory_usage"},
+    ("ddpg", "sbx"): _OFF_POLICY | {"qf_learning_rate"},
 }
 
 

@@ -4,6 +4,7 @@ quotes them and the seed summary exactly (values are not checked: they are what 
 import json
 import re
 
+import numpy as np
 import pytest
 import yaml
 from conftest import ROOT
@@ -147,15 +148,29 @@ def locked_hashes() -> dict[str, str]:
 
 
 def test_the_shipped_agents_are_the_committed_runs():
-    from pipeline.shipped import MANIFEST, SHIPPED, dvc_dir_hash
+    from pipeline.shipped import MANIFEST, SHIPPED, dvc_dir_hash, dvc_tree_hash, folder_md5s
 
     locked = locked_hashes()
     manifest = read(f"{SHIPPED.as_posix()}/{MANIFEST}")
     assert sorted(manifest["agents"]) == sorted(PARAMS.curricula)
     assert dvc_dir_hash(ROOT / SHIPPED / "encoders") == manifest["encoders"] == locked["models/encoders"]
     for curriculum in PARAMS.curricula:
-        folder = ROOT / SHIPPED / curriculum
-        assert dvc_dir_hash(folder) == manifest["agents"][curriculum] == locked[f"models/agents/{curriculum}"]
+        folder, shipped = ROOT / SHIPPED / curriculum, manifest["agents"][curriculum]
+        # The run's folder, as dvc.lock records it, held exactly these files; the record is shipped as is.
+        assert dvc_tree_hash(shipped["run_files"]) == shipped["run"] == locked[f"models/agents/{curriculum}"]
+        assert folder_md5s(folder) == shipped["files"]
+        assert shipped["files"]["agent.json"] == shipped["run_files"]["agent.json"]
         record = read(f"{SHIPPED.as_posix()}/{curriculum}/agent.json")
         assert record["curriculum"] == curriculum and record["steps"] == PARAMS.algos[record["algo"]].steps[curriculum]
         assert {path.name for path in folder.iterdir()} == {"model.zip", "agent.json"}  # no replay buffer
+
+
+def test_the_shipped_agents_act_as_the_trained_ones():
+    from pipeline.agents import load_agent
+    from pipeline.shipped import ENCODERS, MANIFEST, SHIPPED, fingerprint_actions
+
+    manifest = read(f"{SHIPPED.as_posix()}/{MANIFEST}")
+    for curriculum, shipped in manifest["agents"].items():
+        model, _, _ = load_agent(ROOT / SHIPPED / curriculum, ROOT / SHIPPED / ENCODERS)
+        np.testing.assert_array_equal(fingerprint_actions(model), np.array(shipped["fingerprint"]["actions"]))
+        assert (ROOT / SHIPPED / curriculum / "model.zip").stat().st_size < 2_000_000

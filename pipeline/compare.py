@@ -23,6 +23,14 @@ from pipeline.params import ALGOS
 from pipeline.suites import SEEN, seen_suite, suite, suite_names
 
 METRICS_PREFIX = "reports/eval/"
+EMBEDDING_METRICS = "reports/embeddings/metrics.json"
+# The encoders' test-pair measures (stage embedding_report) summarized over seeds, with their labels.
+ENCODER_MEASURES = {
+    "pair_accuracy": "pair accuracy",
+    "pair_roc_auc": "pair ROC AUC",
+    "retrieval_top1_min": "retrieval top-1, worst language",
+    "cross_language_agreement": "cross-language agreement",
+}
 
 
 class CompareError(PipelineError, RuntimeError):
@@ -172,10 +180,32 @@ def _suite_summaries(seeds: dict[int, dict[str, dict]]) -> dict[str, dict[str, d
     return out
 
 
+def _encoder_summary(document, left_out: list[str]) -> dict | None:
+    """The encoders' test-pair measures over seeds (each seed's first run that was not left out):
+    data and encoders depend on the seed alone, whichever algorithm trained on them."""
+    by_seed: dict = {}
+    for run in _runs(document):
+        name = run.get("name") or run.get("rev") or "?"
+        data = run["data"]
+        params = ((data.get("params") or {}).get("params.yaml") or {}).get("data") or {}
+        measures = ((data.get("metrics") or {}).get(EMBEDDING_METRICS) or {}).get("data")
+        if name not in left_out and measures and params.get("algo") in ALGOS:
+            by_seed.setdefault(params.get("seed"), measures)
+    if not by_seed:
+        return None
+    seeds = sorted(by_seed)
+    summary: dict = {"seeds": seeds}
+    for key in ENCODER_MEASURES:
+        if all(key in by_seed[seed] for seed in seeds):
+            summary[key] = mean_interval([by_seed[seed][key] for seed in seeds])
+    return summary
+
+
 def summary_document(document) -> dict:
     """``reports/summary.json``: per algorithm, curriculum and suite, the mean over seeds with its
     95% bootstrap interval and each seed's value, of success, faithful success and the paper's
-    reward; the pilot's and each ablation's the same way, under ``"pilot"`` and ``"ablations"``."""
+    reward; the pilot's and each ablation's the same way, under ``"pilot"`` and ``"ablations"``;
+    the encoders' test-pair measures under ``"encoders"``."""
     agents, left_out = _by_seed(document)
     summary: dict = {}
     for algo in (a for a in ALGOS if a in agents):
@@ -189,6 +219,9 @@ def summary_document(document) -> dict:
                 summary[algo]["pilot"] = entry
             else:
                 summary[algo].setdefault("ablations", {})[condition] = entry
+    encoders = _encoder_summary(document, left_out)
+    if encoders is not None:
+        summary["encoders"] = encoders
     if left_out:
         summary["left_out"] = left_out
     return summary
@@ -242,7 +275,25 @@ def summary_markdown(summary: dict) -> str:
                     f"{_percent_cell(entry.get('success'))} | {_percent_cell(entry.get('faithful'))} | "
                     f"{_reward_cell(entry.get('reward'))} | " + " | ".join(ablated) + f" | {_percent_cell(pilot)} |"
                 )
+    encoders = summary.get("encoders")
+    if encoders:
+        measures = [key for key in ENCODER_MEASURES if key in encoders]
+        lines += [
+            "",
+            "Encoders, on each seed's test pairs (stage `embedding_report`):",
+            "",
+            "| seeds | " + " | ".join(ENCODER_MEASURES[key] for key in measures) + " |",
+            "|---|" + "---:|" * len(measures),
+            f"| {', '.join(map(str, encoders['seeds']))} | "
+            + " | ".join(_fraction_cell(encoders[key]) for key in measures)
+            + " |",
+        ]
     return "\n".join(lines)
+
+
+def _fraction_cell(entry: dict) -> str:
+    ci = entry["ci95"]
+    return f"{entry['mean']:.3f}" + ("" if ci is None else f" [{ci[0]:.3f}, {ci[1]:.3f}]")
 
 
 def _cell(entry: dict | None) -> str:

@@ -118,6 +118,8 @@ def seeded_runs(values: list[tuple[float, float]]) -> list[dict]:
         entry["data"]["metrics"]["reports/eval/telugu/pilot.json"] = {"data": pilot}
         blind = {"seen": metrics(-100.0, 0.0, None), "unseen_telugu": metrics(-100.0, 0.1 * seed, None)}
         entry["data"]["metrics"]["reports/eval/telugu/ablations/text_zeroed.json"] = {"data": blind}
+        embeddings = {"pair_accuracy": 0.95 + 0.01 * seed, "pair_roc_auc": 0.99, "retrieval_top1": {"te": 1.0}}
+        entry["data"]["metrics"]["reports/embeddings/metrics.json"] = {"data": embeddings}
     return runs
 
 
@@ -140,6 +142,11 @@ def test_results_across_seeds_get_a_bootstrap_interval_and_every_seeds_value():
         f"| sac | telugu | unseen_telugu | 0, 1, 2, 3, 4 | 80% [{low:.0%}, {high:.0%}] | 50% [50%, 50%] |"
     )
     assert row.endswith("| 100% [100%, 100%] |")  # the pilot
+    encoders = summary["encoders"]
+    assert encoders["seeds"] == [0, 1, 2, 3, 4] and set(encoders) == {"seeds", "pair_accuracy", "pair_roc_auc"}
+    assert encoders["pair_accuracy"]["per_seed"] == [0.95, 0.96, 0.97, 0.98, 0.99]
+    low, high = encoders["pair_accuracy"]["ci95"]
+    assert f"| 0, 1, 2, 3, 4 | 0.970 [{low:.3f}, {high:.3f}] | 0.990 [0.990, 0.990] |" in summary_markdown(summary)
 
 
 def test_the_bootstrap_interval_is_scipys_and_none_for_one_seed():
@@ -155,6 +162,7 @@ def test_seed_summary_leaves_out_runs_with_other_settings():
     summary = summary_document(runs)
     assert summary["sac"]["telugu"]["unseen_telugu"]["seeds"] == [0, 1]
     assert summary["left_out"] == ["exp-seed2"]
+    assert summary["encoders"]["seeds"] == [0, 1]
     assert "Left out, their params differ in more than the seed: exp-seed2." in summary_markdown(summary)
 
 

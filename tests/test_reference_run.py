@@ -128,6 +128,9 @@ def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it()
     for curriculum in PARAMS.curricula:
         assert set(summary["sac"]["ablations"]) == set(ABLATIONS)
         assert list(summary["sac"][curriculum]) == [SEEN, *PARAMS.evaluate.suites[curriculum], HOLDOUT]
+        for entry in summary["sac"][curriculum].values():
+            assert entry["seeds"] == [0, 1, 2, 3, 4], "a result is five seeds"
+    assert summary["encoders"]["seeds"] == [0, 1, 2, 3, 4]
 
 
 EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments

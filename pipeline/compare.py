@@ -69,6 +69,12 @@ def _runs(node) -> Iterator[dict]:
                 yield from _runs(node[key])
 
 
+def _name_and_params(run: dict) -> tuple[str, dict]:
+    """A run's experiment name (or revision) and its ``params.yaml`` values."""
+    params = (((run["data"].get("params") or {}).get("params.yaml") or {}).get("data")) or {}
+    return run.get("name") or run.get("rev") or "?", params
+
+
 def _evaluation_file(file: str) -> tuple[str, str] | None:
     """``(curriculum, condition)`` of an ``evaluate`` metrics file, None for any other file:
     ``reports/eval/<c>/metrics.json`` (the agent), ``pilot.json``, ``ablations/<ablation>.json``."""
@@ -89,15 +95,14 @@ def evaluated_runs(document, condition: str = AGENT) -> list[tuple[str, dict[str
     ``condition`` picks the agent's (default), the pilot's or an ablation's metrics."""
     found = []
     for run in _runs(document):
-        data = run["data"]
-        params = ((data.get("params") or {}).get("params.yaml") or {}).get("data") or {}
+        name, params = _name_and_params(run)
         evaluations = {}
-        for file, entry in (data.get("metrics") or {}).items():
+        for file, entry in (run["data"].get("metrics") or {}).items():
             kind = _evaluation_file(file)
             if kind is not None and kind[1] == condition and (entry or {}).get("data"):
                 evaluations[kind[0]] = entry["data"]
         if params.get("algo") in ALGOS and evaluations:
-            found.append((run.get("name") or run.get("rev") or "?", evaluations, params))
+            found.append((name, evaluations, params))
     if not found and condition == AGENT:
         raise CompareError(
             "no experiment in the document has evaluation metrics (reports/eval/<curriculum>/metrics.json): "
@@ -185,10 +190,8 @@ def _encoder_summary(document, left_out: list[str]) -> dict | None:
     data and encoders depend on the seed alone, whichever algorithm trained on them."""
     by_seed: dict = {}
     for run in _runs(document):
-        name = run.get("name") or run.get("rev") or "?"
-        data = run["data"]
-        params = ((data.get("params") or {}).get("params.yaml") or {}).get("data") or {}
-        measures = ((data.get("metrics") or {}).get(EMBEDDING_METRICS) or {}).get("data")
+        name, params = _name_and_params(run)
+        measures = ((run["data"].get("metrics") or {}).get(EMBEDDING_METRICS) or {}).get("data")
         if name not in left_out and measures and params.get("algo") in ALGOS:
             by_seed.setdefault(params.get("seed"), measures)
     if not by_seed:
@@ -227,18 +230,16 @@ def summary_document(document) -> dict:
     return summary
 
 
+def _interval_cell(entry: dict | None, spec: str) -> str:
+    """``mean [low, high]`` of a :func:`mean_interval` entry, formatted with ``spec``; "–" for none."""
+    if not entry:
+        return "–"
+    ci = entry["ci95"]
+    return f"{entry['mean']:{spec}}" + ("" if ci is None else f" [{ci[0]:{spec}}, {ci[1]:{spec}}]")
+
+
 def _percent_cell(entry: dict | None) -> str:
-    if not entry:
-        return "–"
-    ci = entry["ci95"]
-    return f"{entry['mean']:.0%}" + ("" if ci is None else f" [{ci[0]:.0%}, {ci[1]:.0%}]")
-
-
-def _reward_cell(entry: dict | None) -> str:
-    if not entry:
-        return "–"
-    ci = entry["ci95"]
-    return f"{entry['mean']:.1f}" + ("" if ci is None else f" [{ci[0]:.1f}, {ci[1]:.1f}]")
+    return _interval_cell(entry, ".0%")
 
 
 def summary_markdown(summary: dict) -> str:
@@ -273,7 +274,9 @@ def summary_markdown(summary: dict) -> str:
                 lines.append(
                     f"| {algo} | {curriculum} | {name} | {', '.join(map(str, entry['seeds']))} | "
                     f"{_percent_cell(entry.get('success'))} | {_percent_cell(entry.get('faithful'))} | "
-                    f"{_reward_cell(entry.get('reward'))} | " + " | ".join(ablated) + f" | {_percent_cell(pilot)} |"
+                    f"{_interval_cell(entry.get('reward'), '.1f')} | "
+                    + " | ".join(ablated)
+                    + f" | {_percent_cell(pilot)} |"
                 )
     encoders = summary.get("encoders")
     if encoders:
@@ -285,15 +288,10 @@ def summary_markdown(summary: dict) -> str:
             "| seeds | " + " | ".join(ENCODER_MEASURES[key] for key in measures) + " |",
             "|---|" + "---:|" * len(measures),
             f"| {', '.join(map(str, encoders['seeds']))} | "
-            + " | ".join(_fraction_cell(encoders[key]) for key in measures)
+            + " | ".join(_interval_cell(encoders[key], ".3f") for key in measures)
             + " |",
         ]
     return "\n".join(lines)
-
-
-def _fraction_cell(entry: dict) -> str:
-    ci = entry["ci95"]
-    return f"{entry['mean']:.3f}" + ("" if ci is None else f" [{ci[0]:.3f}, {ci[1]:.3f}]")
 
 
 def _cell(entry: dict | None) -> str:

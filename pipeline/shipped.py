@@ -91,10 +91,9 @@ def save_for_inference(model: BaseAlgorithm, path: Path) -> None:
     policy = model.policy
     if hasattr(policy, "actor_state"):  # SBX: flax train states; only the actor's parameters act
         policy.actor_state = policy.actor_state.replace(opt_state=None)
-        if hasattr(policy, "qf_state"):
-            policy.qf_state = None
-        if hasattr(policy, "vf_state"):
-            policy.vf_state = None
+        for critic in ("qf_state", "vf_state"):  # off-policy critics, PPO's value function
+            if hasattr(policy, critic):
+                setattr(policy, critic, None)
         if hasattr(model, "ent_coef_state"):
             model.ent_coef_state = model.ent_coef_state.replace(opt_state=None)
     model.save(path, exclude=NOT_FOR_INFERENCE)
@@ -136,14 +135,11 @@ def shipped_curricula(root: Path = Path(".")) -> list[str]:
 
 def ship(curricula: list[str], root: Path = Path(".")) -> dict:
     """Write ``models/shipped`` from the current run's agents of ``curricula`` and its encoders."""
-    from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent
+    from pipeline.agents import MODEL_FILE, RECORD_FILE, agent_record, load_agent
 
     root = Path(root)
-    for curriculum in curricula:
-        if not (root / outputs.AGENTS / curriculum / MODEL_FILE).is_file():
-            raise FileNotFoundError(
-                f"no trained agent in {outputs.AGENTS / curriculum}: run `dvc repro train_agent@{curriculum}` first"
-            )
+    for curriculum in curricula:  # every agent there before anything is written
+        agent_record(root / outputs.AGENTS / curriculum)
     # Written beside the shipped folder and swapped in at the end: a failure leaves the old one whole.
     target = (root / SHIPPED).with_name(".shipped.partial")
     if target.exists():

@@ -270,6 +270,7 @@ stages:
       - curricula
       - training.shaping
       - training.landing_shaping
+      - training.touchdown_shaping
       - evaluate
     outs:
       - reports/README.md:

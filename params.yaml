@@ -54,6 +54,7 @@ training:
   checkpoint_every: 10000  # env steps between checkpoints (with the replay buffer): resumable
   shaping: 10.0          # training reward only: + this much per world unit flown along the path (0: paper reward)
   landing_shaping: 20    # training reward only: + this much per world unit the final approach nears the pad's center line
+  touchdown_shaping: 0  # training reward only: units of Gymnasium's landing shaping (speed, tilt, legs, hold) near the pad
   shaping_form: undiscounted  # phi(s') - phi(s); `discounted` keeps the optimal policy but learned nothing here (README)
   part_way: 0.0          # share of training episodes that start at a random later waypoint of their path
 

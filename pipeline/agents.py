@@ -37,7 +37,7 @@ from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, Guided
 from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
 from pipeline.routes import RouteGenerator
-from pipeline.shaping import ProgressShaping
+from pipeline.shaping import ProgressShaping, Shaping
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
 assert tuple(ALGORITHMS) == ALGOS
@@ -65,19 +65,16 @@ def discount(name: str, settings: AlgoParams) -> float:
 
 def monitored_env(
     languages: Sequence[str],
-    shaping: float = 0.0,
-    landing_shaping: float = 0.0,
-    gamma: float = 1.0,
-    shaping_form: str = "discounted",
+    shaping: Shaping | None = None,
     generator: RouteGenerator | None = None,
     part_way: float = 0.0,
 ) -> gym.Env:
     """The rendering env on the training paths in ``languages`` (or on the ``generator``'s routes),
     with SB3's episode Monitor; ``part_way`` of its episodes start part way along their path.
 
-    With ``shaping`` or ``landing_shaping`` > 0 the agent is trained on the shaped reward
-    (``pipeline.shaping``, discounted by the training algorithm's ``gamma``); the Monitor, inside
-    the shaping, still records the paper's reward.
+    With an active ``shaping`` the agent is trained on the shaped reward (``pipeline.shaping``,
+    discounted by the training algorithm's ``gamma``); the Monitor, inside the shaping, still
+    records the paper's reward.
     """
     env = gym.make(
         "GuidedLunarLander-v0",
@@ -87,8 +84,8 @@ def monitored_env(
         part_way=part_way,
     )
     env = Monitor(env, info_keywords=("is_success",))
-    if shaping > 0 or landing_shaping > 0:
-        return ProgressShaping(env, shaping, landing_shaping, gamma, shaping_form)
+    if shaping is not None and shaping.active:
+        return ProgressShaping(env, shaping)
     return env
 
 
@@ -134,17 +131,14 @@ def make_training_env(
     n_envs: int,
     guidance: Guidance,
     seed: int,
-    shaping: float = 0.0,
-    landing_shaping: float = 0.0,
-    gamma: float = 1.0,
-    shaping_form: str = "discounted",
+    shaping: Shaping | None = None,
     generator: RouteGenerator | None = None,
     part_way: float = 0.0,
 ) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
 
     def make() -> gym.Env:
-        env = monitored_env(languages, shaping, landing_shaping, gamma, shaping_form, generator, part_way)
+        env = monitored_env(languages, shaping, generator, part_way)
         return EpisodeRecorder(FrameObservation(env, guidance.phrase_index))
 
     venv = DummyVecEnv([make] * n_envs)

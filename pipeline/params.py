@@ -195,6 +195,10 @@ class TrainingParams(_Recorded):
     landing_shaping: float = limits(0.0, default=0.0)
     """Training reward only: once the pad is the target, this much per world unit of the final
     approach's distance from the pad's center line (``pipeline.shaping``); 0: no such term."""
+    touchdown_shaping: float = limits(0.0, default=0.0)
+    """Training reward only: near the pad, once it is the target, this many units of Gymnasium's
+    landing shaping (speed, tilt, legs on the pad; 10: its weights) and of a term that grows while
+    the landing holds (``pipeline.shaping``); 0: no such term."""
     shaping_form: str = limits(choices=SHAPING_FORMS, default="discounted")
     """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
     policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""

@@ -17,65 +17,115 @@ between the flags (the body within about 1.2 units of the center), and the paper
 only at the end, with +200 or nothing; this term gives the approach a slope towards the middle. It
 is zero higher up, so reaching a waypoint in the middle row does not change the potential.
 
-Both are chosen in ``params.yaml`` (``training.shaping``, ``training.landing_shaping``; 0 and 0
-keep the paper's reward) and apply to training only: evaluation, Monitor's episode rewards and
-every report use the paper's reward.
+A third, optional term is for the touchdown, the part of the flight that fails most (a lander that
+reaches the pad and crashes, hovers or keeps hopping). Over the same band above the pad, once the
+pad is the target, the potential is Gymnasium's ``LunarLander`` shaping for landing, per unit of
+``touchdown`` (10 gives Gymnasium's own weights): ``-2 * speed`` (world units a second),
+``-10 * |angle|`` (radians), ``+1`` for each leg on the pad, and ``+2 * held`` where ``held`` is the
+share of the 25 steps a landing must hold (``pipeline.reward.SETTLE_STEPS``) that it has held so far,
+so that every step the lander stays down pays at once and a hop gives it all back.
+
+All three are chosen in ``params.yaml`` (``training.shaping``, ``training.landing_shaping``,
+``training.touchdown_shaping``; 0, 0 and 0 keep the paper's reward) and apply to training only:
+evaluation, Monitor's episode rewards and every report use the paper's reward.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import gymnasium as gym
 
 from pipeline.params import SHAPING_FORMS
 from pipeline.regions import LANDED_Y, PAD_X, REGION_H
+from pipeline.reward import SETTLE_STEPS
 
-LANDING_BAND = REGION_H / 2  # height above the landed position over which the landing term fades in
+LANDING_BAND = REGION_H / 2  # height above the landed position over which the landing terms fade in
+# Gymnasium's LunarLander shaping, per unit of `touchdown`, in world units: its potential falls by 100
+# per unit of normalized speed (0.2 of a world unit a second sideways, 0.13 upright: 0.2 here for
+# both) and per radian of tilt, and rises by 10 per leg down; 10 units of `touchdown` give its weights.
+TOUCHDOWN_SPEED = 2.0  # per world unit a second
+TOUCHDOWN_ANGLE = 10.0  # per radian
+TOUCHDOWN_LEG = 1.0  # per leg on the pad
+TOUCHDOWN_HOLD = 2.0  # once the landing has held for SETTLE_STEPS steps; in proportion before
+
+
+@dataclass(frozen=True)
+class Shaping:
+    """The training reward's shaping: coefficients, the discount and the form (``params.yaml``,
+    section ``training``; :class:`ProgressShaping` documents each)."""
+
+    coef: float = 0.0
+    """Per world unit of path left to fly."""
+    landing: float = 0.0
+    """Per world unit the final approach is off the pad's center line."""
+    touchdown: float = 0.0
+    """Units of Gymnasium's landing shaping (speed, angle, legs) and of the hold term near the pad."""
+    gamma: float = 1.0
+    """The discount of the algorithm that trains on the shaped reward."""
+    form: str = "discounted"
+
+    def __post_init__(self) -> None:
+        for name in ("coef", "landing", "touchdown"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, not {getattr(self, name)}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"gamma must be in (0, 1], not {self.gamma}")
+        if self.form not in SHAPING_FORMS:
+            raise ValueError(f"form must be one of {', '.join(SHAPING_FORMS)}, not {self.form!r}")
+
+    @property
+    def active(self) -> bool:
+        """Whether any term is on (else the paper's reward is trained on as it is)."""
+        return self.coef > 0 or self.landing > 0 or self.touchdown > 0
 
 
 class ProgressShaping(gym.Wrapper):
     """Adds ``gamma * phi(s') - phi(s)`` to a ``GuidedLunarLander``'s reward, the potential ``phi``
-    falling by ``coef`` per world unit of path left to fly and, with ``landing`` > 0, by ``landing``
-    per world unit the final approach is off the pad's center line; ``phi = 0`` once terminated.
+    falling by ``coef`` per world unit of path left to fly and, near the pad once it is the target,
+    by ``landing`` per world unit off the pad's center line and by ``touchdown`` units of the
+    touchdown terms (module docstring); ``phi = 0`` once terminated.
 
-    :param gamma: the discount of the algorithm that trains on the shaped reward.
-    :param form: ``"discounted"`` (the above, which keeps the optimal policy) or
-        ``"undiscounted"``: ``phi(s') - phi(s)`` with ``phi`` kept at a terminal state, the form of
-        Gymnasium's LunarLander and of this project's runs before commit e3c6c57. It pays nothing
-        back when an episode ends far from the pad, which makes a crash cost the path left to fly,
-        and adds ``(1 - gamma) * phi(s')`` a step: it does not keep the optimal policy.
+    :param shaping: the coefficients, the algorithm's discount and the form: ``"discounted"`` (the
+        above, which keeps the optimal policy) or ``"undiscounted"``: ``phi(s') - phi(s)`` with
+        ``phi`` kept at a terminal state, the form of Gymnasium's LunarLander and of this project's
+        runs before commit e3c6c57. It pays nothing back when an episode ends far from the pad, which
+        makes a crash cost the path left to fly, and adds ``(1 - gamma) * phi(s')`` a step: it does
+        not keep the optimal policy.
 
     The shaping term of each step is in ``info["shaping"]``.
     """
 
-    def __init__(
-        self, env: gym.Env, coef: float, landing: float = 0.0, gamma: float = 1.0, form: str = "discounted"
-    ) -> None:
+    def __init__(self, env: gym.Env, shaping: Shaping) -> None:
         super().__init__(env)
-        for name, value in (("coef", coef), ("landing", landing)):
-            if value < 0:
-                raise ValueError(f"{name} must be >= 0, not {value}")
-        if not 0 < gamma <= 1:
-            raise ValueError(f"gamma must be in (0, 1], not {gamma}")
-        if form not in SHAPING_FORMS:
-            raise ValueError(f"form must be one of {', '.join(SHAPING_FORMS)}, not {form!r}")
-        if form == "undiscounted":
-            gamma = 1.0
-        self.form = form
-        self.coef = coef
-        self.landing = landing
-        self.gamma = gamma
+        self.shaping = shaping
+        self.gamma = 1.0 if shaping.form == "undiscounted" else shaping.gamma
         self._potential = 0.0
 
     def potential(self) -> float:
         """The potential of the lander's current state (already scaled by the coefficients)."""
-        lander = self.env.unwrapped
+        shaping, lander = self.shaping, self.env.unwrapped
         x, y = lander.lander.position
         progress = lander.progress
-        potential = -self.coef * progress.remaining_distance(x, y)
-        if self.landing and progress.ready_to_land:
+        potential = -shaping.coef * progress.remaining_distance(x, y)
+        if (shaping.landing or shaping.touchdown) and progress.ready_to_land:
             nearness = min(1.0, max(0.0, 1.0 - (y - LANDED_Y) / LANDING_BAND))
-            potential -= self.landing * abs(x - PAD_X) * nearness
+            if nearness > 0:
+                potential -= shaping.landing * abs(x - PAD_X) * nearness
+                if shaping.touchdown:
+                    potential += shaping.touchdown * nearness * self._touchdown(lander)
         return potential
+
+    @staticmethod
+    def _touchdown(lander) -> float:
+        """The touchdown terms of the lander's state, per unit of ``touchdown``."""
+        vx, vy = lander.lander.linearVelocity
+        angle = abs(math.remainder(lander.lander.angle, math.tau))
+        legs = sum(lander.legs_on_pad())
+        held = min(lander.reward_fn.landed_steps, SETTLE_STEPS) / SETTLE_STEPS
+        slowness = -TOUCHDOWN_SPEED * math.hypot(vx, vy) - TOUCHDOWN_ANGLE * angle
+        return slowness + TOUCHDOWN_LEG * legs + TOUCHDOWN_HOLD * held
 
     def reset(self, **kwargs):
         observation, info = self.env.reset(**kwargs)
@@ -84,7 +134,7 @@ class ProgressShaping(gym.Wrapper):
 
     def step(self, action):
         observation, reward, terminated, truncated, info = self.env.step(action)
-        potential = 0.0 if terminated and self.form == "discounted" else self.potential()
+        potential = 0.0 if terminated and self.shaping.form == "discounted" else self.potential()
         shaping = self.gamma * potential - self._potential
         self._potential = potential
         info["shaping"] = shaping

@@ -22,6 +22,7 @@ from pipeline.agents import (
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
+from pipeline.shaping import Shaping
 
 LEXICON = default_lexicon()
 
@@ -197,7 +198,7 @@ def test_the_training_env_shapes_with_the_algorithms_gamma(params, guidance):
         settings = params.algos[name]
         gamma = discount(name, settings)
         assert gamma == settings.hyperparameters.get("gamma", 0.99)
-        venv = make_training_env(["te"], 1, guidance, 0, shaping=10.0, gamma=gamma)
+        venv = make_training_env(["te"], 1, guidance, 0, Shaping(coef=10.0, gamma=gamma))
         assert venv.venv.envs[0].get_wrapper_attr("gamma") == gamma
 
 

@@ -106,9 +106,16 @@ SEEDS_FILE = "reports/seeds.json"  # `dvc exp show --json` of the reference run 
 SUMMARY_FILE = "reports/summary.json"
 
 
+# Keys params.yaml gained after the committed seeds ran, with the value that trains as before they existed.
+ADDED_SINCE_THE_SEEDS = {("training", "touchdown_shaping"): 0}
+
+
 def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():
     runs = evaluated_runs(read(SEEDS_FILE))
     committed = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
+    for (section, key), value in ADDED_SINCE_THE_SEEDS.items():
+        assert committed[section][key] == value, f"{section}.{key} is not the value the committed seeds ran with"
+        committed[section] = {k: v for k, v in committed[section].items() if k != key}
     assert runs[0][2] == committed, "reports/seeds.json's first run is not the committed params.yaml"
     for name, _, params in runs:
         assert {**params, "seed": committed["seed"]} == committed, f"{name} differs in more than the seed"

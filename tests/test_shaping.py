@@ -10,10 +10,14 @@ from pipeline.lexicon import default_lexicon
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import LANDED_Y, PAD_X, region_center
 from pipeline.reward import PathProgress
-from pipeline.shaping import LANDING_BAND, ProgressShaping
+from pipeline.shaping import LANDING_BAND, ProgressShaping, Shaping
 
 LEXICON = default_lexicon()
 PATH = LEXICON.parse("top center, top right, middle right, bottom center")
+
+
+def shaped(env, **shaping):
+    return ProgressShaping(env, Shaping(**shaping))
 
 
 def test_remaining_distance_is_the_path_left_to_fly():
@@ -51,7 +55,7 @@ def discounted(terms, gamma):
 
 @pytest.mark.parametrize("gamma", [1.0, 0.99, 0.999])
 def test_shaping_sums_to_minus_phi_s0_discounted_as_the_algorithm_discounts(gamma):
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
     env.reset(seed=0, options={"instruction": PATH})
     x0, y0 = env.unwrapped.lander.position
     phi_start = -10.0 * PathProgress(PATH).remaining_distance(x0, y0)
@@ -65,7 +69,7 @@ def test_shaping_sums_to_minus_phi_s0_discounted_as_the_algorithm_discounts(gamm
 def test_a_crash_earns_the_same_discounted_shaping_as_the_flown_path():
     # Potential-based: no action changes the episode's discounted shaping, diving included.
     gamma = 0.99
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
     env.reset(seed=0, options={"instruction": PATH})
     phi_start = env.potential()
     shaping = []
@@ -81,7 +85,7 @@ def test_a_crash_earns_the_same_discounted_shaping_as_the_flown_path():
 
 def test_a_truncated_episode_keeps_its_last_potential():
     gamma = 0.99
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0", max_episode_steps=60), coef=10.0, gamma=gamma)
+    env = shaped(gym.make("GuidedLunarLander-v0", max_episode_steps=60), coef=10.0, gamma=gamma)
     env.reset(seed=0, options={"instruction": PATH})
     phi_start = env.potential()
     rewards, shaping, paper, info = fly_pilot(env)
@@ -92,11 +96,11 @@ def test_a_truncated_episode_keeps_its_last_potential():
 def test_gamma_must_be_a_discount():
     for gamma in (0.0, 1.5):
         with pytest.raises(ValueError, match="gamma"):
-            ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
+            shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma)
 
 
 def test_flying_away_from_the_target_costs():
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0)
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0)
     env.reset(seed=0, options={"instruction": "top center, top left, middle left, bottom center"})
     shaping = []
     for _ in range(40):  # right booster only: drift right, away from top left
@@ -108,22 +112,22 @@ def test_flying_away_from_the_target_costs():
 
 
 def test_the_monitor_records_the_papers_reward_under_shaping(guidance):
-    env = monitored_env(["en"], shaping=10.0)
+    env = monitored_env(["en"], Shaping(coef=10.0))
     assert isinstance(env, ProgressShaping) and isinstance(env.env, Monitor)
     rewards, shaping, paper, info = fly_pilot(env)
     assert info["episode"]["r"] == pytest.approx(sum(paper), abs=1e-4)
     assert sum(rewards) != pytest.approx(sum(paper))
-    venv = make_training_env(["en"], 1, guidance, seed=0, shaping=0.0)
+    venv = make_training_env(["en"], 1, guidance, seed=0, shaping=Shaping())
     assert not isinstance(venv.venv.envs[0].env, ProgressShaping)  # 0: the paper's reward
 
 
 def test_negative_coefficients_are_refused():
     with pytest.raises(ValueError, match="coef"):
-        ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=-1.0)
+        shaped(gym.make("GuidedLunarLander-v0"), coef=-1.0)
 
 
 def test_landing_term_slopes_the_final_approach_towards_the_pads_center():
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=0.0, landing=20.0)
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=0.0, landing=20.0)
     env.reset(seed=0, options={"instruction": PATH})
     lander = env.unwrapped
 
@@ -143,7 +147,7 @@ def test_landing_term_slopes_the_final_approach_towards_the_pads_center():
 
 
 def test_landing_term_telescopes_over_an_episode():
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=20.0)
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=20.0)
     env.reset(seed=0, options={"instruction": PATH})
     first = env.potential()
     rewards, shaping, paper, info = fly_pilot(env)
@@ -153,12 +157,12 @@ def test_landing_term_telescopes_over_an_episode():
 
 def test_shaping_coefficients_must_not_be_negative():
     with pytest.raises(ValueError, match="landing must be >= 0"):
-        ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=-1.0)
+        shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=-1.0)
 
 
 def test_the_undiscounted_form_keeps_the_potential_at_the_end_and_telescopes():
     # The earlier form, kept for comparison: phi(s') - phi(s), no payback when an episode ends.
-    env = ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=0.99, form="undiscounted")
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=0.99, form="undiscounted")
     env.reset(seed=0, options={"instruction": PATH})
     first = env.potential()
     shaping = []
@@ -170,7 +174,7 @@ def test_the_undiscounted_form_keeps_the_potential_at_the_end_and_telescopes():
     assert terminated and sum(shaping) == pytest.approx(env.potential() - first, rel=1e-9)
     assert shaping[-1] < 5  # no payback of the path left to fly
     with pytest.raises(ValueError, match="form must be one of discounted, undiscounted"):
-        ProgressShaping(gym.make("GuidedLunarLander-v0"), coef=10.0, form="proper")
+        shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, form="proper")
 
 
 def test_an_unknown_shaping_form_names_the_valid_ones(default_params_document):
@@ -179,3 +183,70 @@ def test_an_unknown_shaping_form_names_the_valid_ones(default_params_document):
     document = {**default_params_document, "training": {**default_params_document["training"], "shaping_form": "x"}}
     with pytest.raises(ParamsError, match="'training.shaping_form' is 'x'; valid: discounted, undiscounted"):
         parse_params(document)
+
+
+def land_on_pad(env):
+    """Fly the scripted pilot along PATH until both legs are on the pad."""
+    pilot, lander = ScriptedPilot(), env.unwrapped
+    for _ in range(1000):
+        _, _, terminated, _, _ = env.step(pilot.act(lander))
+        assert not terminated
+        if sum(lander.legs_on_pad()) == 2:
+            return
+    raise AssertionError("the pilot did not come down on the pad")
+
+
+def test_touchdown_term_pays_for_slowing_down_and_for_each_step_the_landing_holds():
+    env = shaped(gym.make("GuidedLunarLander-v0"), touchdown=10.0, form="undiscounted")
+    env.reset(seed=0, options={"instruction": PATH})
+    lander = env.unwrapped
+    assert env.potential() == 0.0  # high up, and the pad not yet the target
+    land_on_pad(env)
+    held, potentials = [], []
+    for _ in range(40):
+        _, _, terminated, _, info = env.step([-1.0, 0.0])  # engines off: it stays down
+        held.append(lander.reward_fn.landed_steps)
+        potentials.append(env.potential())
+        if terminated:
+            break
+    assert info["is_success"] and held[-1] == 25  # the landing held: the episode ends
+    # Each step down raises the potential (the hold term); at rest it is the legs' and the hold's.
+    assert all(b > a for a, b in zip(potentials[-10:], potentials[-9:], strict=False))
+    assert potentials[-1] == pytest.approx(10.0 * (2 * 1.0 + 2.0), abs=0.5)
+    # The same state moving at 3 units a second, or tilted, is worth less: slowing down pays.
+    still = env.potential()
+    lander.lander.linearVelocity = (0.0, -3.0)
+    assert env.potential() == pytest.approx(still - 10.0 * 2.0 * 3.0, abs=0.1)
+    lander.lander.linearVelocity = (0.0, 0.0)
+    lander.lander.angle = 0.3
+    assert env.potential() < still - 10.0 * 10.0 * 0.29
+
+
+def test_a_hop_gives_back_what_the_landing_had_held():
+    env = shaped(gym.make("GuidedLunarLander-v0"), touchdown=10.0, form="undiscounted")
+    env.reset(seed=0, options={"instruction": PATH})
+    land_on_pad(env)
+    for _ in range(15):
+        env.step([-1.0, 0.0])
+    held = env.potential()
+    shaping = []
+    for _ in range(10):  # full throttle: it lifts off and the hold starts again
+        _, _, terminated, _, info = env.step([1.0, 0.0])
+        shaping.append(info["shaping"])
+    assert env.unwrapped.reward_fn.landed_steps == 0 and not terminated
+    assert sum(shaping) < -10.0 * 2.0 * 0.5  # at least the 15 steps held (of 25) are given back
+    assert env.potential() < held
+
+
+def test_touchdown_term_telescopes_over_an_episode():
+    env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, landing=20.0, touchdown=10.0, gamma=0.99)
+    env.reset(seed=0, options={"instruction": PATH})
+    first = env.potential()
+    rewards, shaping, paper, info = fly_pilot(env)
+    assert info["is_success"]
+    assert discounted(shaping, 0.99) == pytest.approx(-first, rel=1e-9)  # discounted form: phi = 0 at the end
+
+
+def test_touchdown_coefficient_must_not_be_negative():
+    with pytest.raises(ValueError, match="touchdown must be >= 0"):
+        Shaping(touchdown=-1.0)

@@ -245,7 +245,9 @@ def main() -> None:
             "",
             f"Written by the `report` stage of `dvc repro` (params.yaml: algo `{params.algo}`, seed {params.seed}, "
             f"training reward shaping {params.training.shaping:g} (progress) and "
-            f"{params.training.landing_shaping:g} (landing), {params.evaluate.episodes} evaluation episodes "
+            f"{params.training.landing_shaping:g} (landing)"
+            + (f", {params.training.touchdown_shaping:g} (touchdown)" if params.training.touchdown_shaping else "")
+            + f", {params.evaluate.episodes} evaluation episodes "
             f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
             "",
             "Rewards are the paper's reward (`pipeline/reward.py`), whatever the agent was "

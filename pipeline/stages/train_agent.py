@@ -45,6 +45,7 @@ from pipeline.evaluation import route_generator
 from pipeline.guidance import Guidance
 from pipeline.machine import machine_description, use_torch_threads
 from pipeline.params import PARAMS_FILE, ParamsError, load_params
+from pipeline.shaping import Shaping
 from pipeline.stages import outputs, run_stage
 
 CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
@@ -84,18 +85,10 @@ def main(argv: list[str] | None = None) -> None:
     if curriculum in params.generated:
         holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
         generator = route_generator(params.generated[curriculum], holdout)
-    env = make_training_env(
-        languages,
-        settings.n_envs,
-        guidance,
-        params.seed,
-        training.shaping,
-        training.landing_shaping,
-        gamma,
-        training.shaping_form,
-        generator,
-        training.part_way,
+    shaping = Shaping(
+        training.shaping, training.landing_shaping, training.touchdown_shaping, gamma, training.shaping_form
     )
+    env = make_training_env(languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way)
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,
@@ -103,6 +96,8 @@ def main(argv: list[str] | None = None) -> None:
         "languages": list(languages),
         "shaping": training.shaping,
         "landing_shaping": training.landing_shaping,
+        # Recorded only when on, so that the records (and checkpoints) of runs without it stay as they were.
+        **({"touchdown_shaping": training.touchdown_shaping} if training.touchdown_shaping else {}),
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,

@@ -25,7 +25,7 @@ import torch
 from stable_baselines3 import DDPG, PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Logger
+from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -241,12 +241,52 @@ class GuidedEvalCallback(BaseCallback):
 
     def _record(self, row: dict) -> None:
         self.history.append(row)
-        if self.live is not None:
-            self.live.step = row["step"]
-            for key, value in row.items():
-                if key != "step":
-                    self.live.log_metric(key, value)
-            self.live.next_step()
+        log_row(self.live, row)
+
+
+def log_row(live, row: dict) -> None:
+    """Log ``row`` (``step`` and metrics) to a dvclive ``Live`` at its step; nothing if ``live`` is None."""
+    if live is None:
+        return
+    live.step = row["step"]
+    for key, value in row.items():
+        if key != "step":
+            live.log_metric(key, value)
+    live.next_step()
+
+
+class TrainingDiagnostics(KVWriter):
+    """SB3's own training diagnostics, each time its logger dumps them (every 4 episodes for the
+    off-policy algorithms, every rollout for PPO): the losses, the entropy coefficient, the learning
+    rate, updates, episodes and fps, as rows to a dvclive ``Live`` and to :attr:`rows`, which a
+    :class:`Checkpoint` keeps, so that a resumed run's diagnostics go on from where they were.
+
+    Attach it with :meth:`attach`; the model's logger then writes to it as to SB3's own outputs.
+    """
+
+    def __init__(self, live=None, rows: list[dict] | None = None) -> None:
+        self.live = live
+        self.rows: list[dict] = []
+        for row in rows or []:
+            self._record(row)
+
+    def attach(self, model: BaseAlgorithm) -> None:
+        model.logger.output_formats.append(self)
+
+    def write(self, key_values: dict, key_excluded: dict, step: int = 0) -> None:
+        numbers = {
+            key: float(value)
+            for key, value in sorted(key_values.items())
+            if isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+        }
+        self._record({"step": int(step), **numbers})
+
+    def _record(self, row: dict) -> None:
+        self.rows.append(row)
+        log_row(self.live, row)
+
+    def close(self) -> None:
+        pass
 
 
 def random_state(model: BaseAlgorithm) -> dict:
@@ -284,6 +324,8 @@ class Resumed:
     random_state: dict
     history: list[dict]
     step: int
+    diagnostics: list[dict]
+    """SB3's diagnostics rows so far (:class:`TrainingDiagnostics`)."""
 
 
 class Checkpoint(BaseCallback):
@@ -292,7 +334,7 @@ class Checkpoint(BaseCallback):
 
     A checkpoint is a folder ``step-<n>`` holding the model, the replay buffer of off-policy
     algorithms, the random generators' state, each env's episode so far (:class:`EpisodeRecorder`),
-    the evaluation ``history`` and a record of the run it belongs to. It is written under a
+    the evaluation ``history``, SB3's ``diagnostics`` rows and a record of the run it belongs to. It is written under a
     temporary name and renamed when complete, so a kill leaves either the whole checkpoint or none;
     the last :attr:`KEEP` are kept, in case one is damaged later. A finished run removes them all
     (:meth:`clear`). Pass a resumed run's ``random_state`` to set the generators as training starts.
@@ -308,10 +350,12 @@ class Checkpoint(BaseCallback):
         run: dict,
         history: list[dict] | None = None,
         random_state: dict | None = None,
+        diagnostics: list[dict] | None = None,
     ) -> None:
         super().__init__()
         self.folder, self.every, self.run = Path(folder), every, run
         self.history = history if history is not None else []
+        self.diagnostics = diagnostics if diagnostics is not None else []
         self._restore = random_state
         self._next = every
 
@@ -343,6 +387,7 @@ class Checkpoint(BaseCallback):
             "random": random_state(self.model),
             "episodes": self.model.get_env().get_attr("recorded_episode"),
             "history": self.history,
+            "diagnostics": self.diagnostics,
         }
         with open(partial / self.STATE, "wb") as file:
             pickle.dump(state, file)
@@ -387,7 +432,8 @@ def resume(folder: Path, run: dict, name: str, backend: str, env) -> Resumed | N
                 file=sys.stderr,
             )
             continue
-        return Resumed(model, state["random"], state["history"], int(model.num_timesteps))
+        diagnostics = state.get("diagnostics", [])  # checkpoints made before diagnostics were kept have none
+        return Resumed(model, state["random"], state["history"], int(model.num_timesteps), diagnostics)
     return None
 
 

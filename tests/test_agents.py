@@ -11,6 +11,7 @@ import pipeline  # noqa: F401
 from pipeline.agents import (
     Checkpoint,
     GuidedEvalCallback,
+    TrainingDiagnostics,
     algorithm,
     checkpoint_folders,
     discount,
@@ -134,32 +135,46 @@ class StopAt(BaseCallback):
 
 
 def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None, run=None):
-    """Train from scratch (or from ``folder``'s checkpoint) to ``total`` steps; (model, curve)."""
+    """Train from scratch (or from ``folder``'s checkpoint) to ``total`` steps; (model, curve, SB3's
+    diagnostics without the wall-clock ones)."""
     run = run or {"algo": name, "settings": {"backend": settings.backend}, "encoder_checksum": guidance.checksum}
     env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
     resumed = resume(folder, run, name, settings.backend, env)
     model = resumed.model if resumed else make_model(name, settings, env, seed=0)
     evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=64, episodes=1)
+    diagnostics = TrainingDiagnostics(rows=resumed.diagnostics if resumed else None)
+    diagnostics.attach(model)
     if resumed:
         evaluation.restore(resumed.history)
-    checkpoint = Checkpoint(folder, 100, run, evaluation.history, resumed.random_state if resumed else None)
+    checkpoint = Checkpoint(
+        folder, 100, run, evaluation.history, resumed.random_state if resumed else None, diagnostics.rows
+    )
     callbacks = [evaluation, checkpoint] + ([StopAt(stop_at)] if stop_at else [])
-    model.learn(total - model.num_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=False)
-    return model, evaluation.history
+    # log_interval 1: SB3 dumps its diagnostics after every episode, so that a few hundred steps have some.
+    model.learn(
+        total - model.num_timesteps, callback=CallbackList(callbacks), reset_num_timesteps=False, log_interval=1
+    )
+    steady = [{k: v for k, v in row.items() if not k.startswith("time/")} for row in diagnostics.rows]
+    return model, evaluation.history, steady
 
 
 @pytest.mark.parametrize(("name", "backend"), [("sac", "sbx"), ("sac", "sb3"), ("ppo", "sb3"), ("ddpg", "sbx")])
 def test_a_resumed_run_ends_exactly_as_an_uninterrupted_one(name, backend, params, guidance, tmp_path):
     settings = replace(quick(params.algos[name], **({"n_steps": 32} if name == "ppo" else {})), backend=backend)
     total = 320
-    whole, whole_curve = train_with_checkpoints(name, settings, guidance, tmp_path / "whole", total)
-    _, cut_curve = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total, stop_at=230)
+    whole, whole_curve, whole_diagnostics = train_with_checkpoints(name, settings, guidance, tmp_path / "whole", total)
+    _, cut_curve, _ = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total, stop_at=230)
     assert cut_curve[-1]["step"] < total
     folders = checkpoint_folders(tmp_path / "cut")
     assert folders and len(folders) <= Checkpoint.KEEP
-    resumed, resumed_curve = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total)
+    resumed, resumed_curve, resumed_diagnostics = train_with_checkpoints(
+        name, settings, guidance, tmp_path / "cut", total
+    )
     assert resumed.num_timesteps == whole.num_timesteps
     assert resumed_curve == whole_curve  # the curve survives the resume, each point as it was
+    # SB3's diagnostics too (losses, learning rate, episodes), the wall-clock ones aside.
+    assert whole_diagnostics and resumed_diagnostics == whole_diagnostics
+    assert any(key.startswith("train/") for row in whole_diagnostics for key in row)
     for mine, theirs in zip(policy_parameters(resumed), policy_parameters(whole), strict=True):
         np.testing.assert_array_equal(mine, theirs)
 

@@ -5,7 +5,10 @@
 * ``models/agents/<curriculum>/``: ``model.zip`` (the final SB3 model) and ``agent.json`` (what
   made it: algo, settings, encoder checksum, steps, wall time, machine);
 * ``reports/training/<curriculum>/``: dvclive evaluation and training curves against env steps
-  (reward, episode length, success rate: the paper's Figure 7, as DVC plots);
+  (reward, episode length, success rate: the paper's Figure 7, as DVC plots), and in
+  ``diagnostics/`` SB3's own training diagnostics (losses, entropy coefficient, learning rate,
+  fps: ``pipeline.agents.TrainingDiagnostics``), a dvclive folder of its own, so that
+  ``dvc metrics show`` keeps to the evaluation;
 * ``models/checkpoints/<curriculum>/`` (not a DVC output, git-ignored): a checkpoint every
   ``training.checkpoint_every`` steps (``pipeline.agents.Checkpoint``); a run killed at any moment
   resumes from the last one and ends as if never stopped (weights, curves, evaluation); a finished
@@ -35,6 +38,7 @@ from pipeline.agents import (
     RECORD_FILE,
     Checkpoint,
     GuidedEvalCallback,
+    TrainingDiagnostics,
     discount,
     make_guided_env,
     make_model,
@@ -49,6 +53,7 @@ from pipeline.shaping import Shaping
 from pipeline.stages import outputs, run_stage
 
 CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
+DIAGNOSTICS = "diagnostics"  # under the report folder: SB3's own training diagnostics (dvclive)
 
 
 def checkpoint_folder(default: Path, curriculum: str, run: dict) -> Path:
@@ -116,10 +121,16 @@ def main(argv: list[str] | None = None) -> None:
 
     started = time.perf_counter()
     done_before = model.num_timesteps
-    with Live(str(report), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+    live_options = {"dvcyaml": None, "save_dvc_exp": False, "report": None}
+    with (
+        Live(str(report), **live_options) as live,
+        Live(str(report / DIAGNOSTICS), **live_options) as diagnostics_live,
+    ):
         evaluation = GuidedEvalCallback(
             make_guided_env(languages, guidance), training.eval_every, training.eval_episodes, live
         )
+        diagnostics = TrainingDiagnostics(diagnostics_live, resumed.diagnostics if resumed is not None else None)
+        diagnostics.attach(model)
         if resumed is not None:
             evaluation.restore(resumed.history)
         checkpoint = Checkpoint(
@@ -128,6 +139,7 @@ def main(argv: list[str] | None = None) -> None:
             run,
             history=evaluation.history,
             random_state=resumed.random_state if resumed is not None else None,
+            diagnostics=diagnostics.rows,
         )
         model.learn(
             total_timesteps=max(steps - done_before, 0),

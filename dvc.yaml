@@ -325,11 +325,6 @@ plots:
         reports/training/telugu/plots/metrics/eval/mean_length.tsv: mean_length
         reports/training/multi/plots/metrics/eval/mean_length.tsv: mean_length
       x_label: env steps
-  # SB3's own training diagnostics (losses, entropy coefficient, learning rate, fps), one plot a file.
-  - reports/training/telugu/diagnostics/plots/metrics:
-      x: step
-  - reports/training/multi/diagnostics/plots/metrics:
-      x: step
   - evaluation success per path (paper Tables 3-5):
       template: bar_horizontal
       x: success_rate

@@ -315,6 +315,26 @@ def set_random_state(model: BaseAlgorithm, state: dict) -> None:
     model.action_noise = state["action_noise"]
 
 
+def pending_diagnostics(model: BaseAlgorithm) -> dict:
+    """What SB3's logger has recorded since its last dump (PPO's update, say, dumped with the next
+    rollout): kept with a checkpoint, so that a resumed run's next dump has it too."""
+    logger = model.logger
+    return {
+        "values": dict(logger.name_to_value),
+        "counts": dict(logger.name_to_count),
+        "excluded": dict(logger.name_to_excluded),
+    }
+
+
+def set_pending_diagnostics(model: BaseAlgorithm, pending: dict | None) -> None:
+    if pending is None:  # a checkpoint made before they were kept
+        return
+    logger = model.logger
+    logger.name_to_value.update(pending["values"])
+    logger.name_to_count.update(pending["counts"])
+    logger.name_to_excluded.update(pending["excluded"])
+
+
 @dataclass
 class Resumed:
     """A run taken up from a checkpoint: the model (its envs brought back to where they were), the
@@ -388,6 +408,7 @@ class Checkpoint(BaseCallback):
             "episodes": self.model.get_env().get_attr("recorded_episode"),
             "history": self.history,
             "diagnostics": self.diagnostics,
+            "pending_diagnostics": pending_diagnostics(self.model),
         }
         with open(partial / self.STATE, "wb") as file:
             pickle.dump(state, file)
@@ -422,6 +443,7 @@ def resume(folder: Path, run: dict, name: str, backend: str, env) -> Resumed | N
                 state = pickle.load(file)
             for index, episode in enumerate(state["episodes"]):
                 env.env_method("replay_episode", episode, indices=[index])
+            set_pending_diagnostics(model, state.get("pending_diagnostics"))
         except Exception as error:  # whatever is wrong with it, it must not block the stage
             damaged = candidate.with_name(f"damaged-{candidate.name}")
             shutil.rmtree(damaged, ignore_errors=True)

@@ -132,6 +132,8 @@ def test_tiny_agents_are_trained_for_both_curricula(project, curriculum):
     assert record["steps"] >= 200 and len(record["encoder_checksum"]) == 64
     assert (project / "models/agents" / curriculum / "model.zip").is_file()
     assert (project / "reports/training" / curriculum / "plots/metrics/eval/success_rate.tsv").is_file()
+    diagnostics = project / "reports/training" / curriculum / "diagnostics/plots/metrics"
+    assert (diagnostics / "time/fps.tsv").is_file() and (diagnostics / "train/actor_loss.tsv").is_file()
     assert not (project / "models/checkpoints" / curriculum).exists()  # a finished run clears it
 
 

@@ -147,6 +147,7 @@ def main(argv: list[str] | None = None) -> None:
             reset_num_timesteps=False,
             progress_bar=True,
         )
+        model.dump_logs()  # SB3's diagnostics at the final step: every training has some
         final = evaluation.evaluate()  # the saved model's; logged last, so dvclive's summary
     wall = time.perf_counter() - started
     model.save(out / MODEL_FILE)

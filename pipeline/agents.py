@@ -354,8 +354,9 @@ class Checkpoint(BaseCallback):
 
     A checkpoint is a folder ``step-<n>`` holding the model, the replay buffer of off-policy
     algorithms, the random generators' state, each env's episode so far (:class:`EpisodeRecorder`),
-    the evaluation ``history``, SB3's ``diagnostics`` rows and a record of the run it belongs to. It is written under a
-    temporary name and renamed when complete, so a kill leaves either the whole checkpoint or none;
+    the evaluation ``history``, SB3's ``diagnostics`` rows (and what its logger holds between dumps)
+    and a record of the run it belongs to. It is written under a temporary name and renamed when
+    complete, so a kill leaves either the whole checkpoint or none;
     the last :attr:`KEEP` are kept, in case one is damaged later. A finished run removes them all
     (:meth:`clear`). Pass a resumed run's ``random_state`` to set the generators as training starts.
     """

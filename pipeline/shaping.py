@@ -122,7 +122,7 @@ class ProgressShaping(gym.Wrapper):
         """The touchdown terms of the lander's state, per unit of ``touchdown``."""
         vx, vy = lander.lander.linearVelocity
         angle = abs(math.remainder(lander.lander.angle, math.tau))
-        legs = sum(lander.legs_on_pad())
+        legs = sum(lander.reward_fn.previous.legs_on_pad)  # the step's state, as the reward saw it
         held = min(lander.reward_fn.landed_steps, SETTLE_STEPS) / SETTLE_STEPS
         slowness = -TOUCHDOWN_SPEED * math.hypot(vx, vy) - TOUCHDOWN_ANGLE * angle
         return slowness + TOUCHDOWN_LEG * legs + TOUCHDOWN_HOLD * held

@@ -57,6 +57,8 @@ training:
   touchdown_shaping: 0  # training reward only: units of Gymnasium's landing shaping (speed, tilt, legs, hold) near the pad
   shaping_form: undiscounted  # phi(s') - phi(s); `discounted` keeps the optimal policy but learned nothing here (README)
   part_way: 0.0          # share of training episodes that start at a random later waypoint of their path
+  pilot_steps: 0         # SAC, DDPG: the scripted pilot flies this many first env steps instead of random actions
+  pilot_noise: 0.3       # std of the noise on the pilot's throttles during those steps
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the backend's class as keyword arguments). Steps are sized for the 2-core machine; the

@@ -9,6 +9,7 @@ networks SBX's SAC trains about 1.7 times as fast on a CPU core (``python -m pip
 from __future__ import annotations
 
 import copy
+import functools
 import inspect
 import json
 import pickle
@@ -28,6 +29,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.noise import OrnsteinUhlenbeckActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
@@ -36,6 +38,7 @@ from pipeline.errors import PipelineError
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
 from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
+from pipeline.pilot import ScriptedPilot
 from pipeline.routes import RouteGenerator
 from pipeline.shaping import ProgressShaping, Shaping
 
@@ -55,6 +58,55 @@ def algorithm(name: str, backend: str = "sb3") -> type[BaseAlgorithm]:
 
         return {"sac": sbx.SAC, "ppo": sbx.PPO, "ddpg": sbx.DDPG}[name]
     return ALGORITHMS[name]
+
+
+@functools.cache
+def piloted(cls: type[BaseAlgorithm]) -> type[BaseAlgorithm]:
+    """Off-policy algorithm ``cls`` whose first ``pilot_steps`` env steps the scripted pilot flies in
+    place of the uniform random actions SB3 takes before ``learning_starts``.
+
+    Set ``model.pilot`` (a :class:`~pipeline.pilot.ScriptedPilot`) and ``model.pilot_steps`` on an
+    instance. The pilot's transitions go to the replay buffer like any others, so the critic sees
+    whole flights that reach every waypoint and land from the first update: uniform random actions
+    crash within a few seconds and never touch down on the pad. The env's reward is unchanged. Neither
+    attribute is saved with the model: a saved agent is the algorithm's own class.
+    """
+    if not issubclass(cls, OffPolicyAlgorithm):
+        raise TypeError(f"the pilot warm-up needs an off-policy algorithm, not {cls.__name__}")
+
+    class Piloted(cls):
+        pilot: ScriptedPilot | None = None
+        pilot_steps: int = 0
+
+        def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
+            if self.pilot is None or self.num_timesteps >= self.pilot_steps:
+                return super()._sample_action(learning_starts, action_noise, n_envs)
+            # The pilot reads each env's physics; after an episode's end the env has already been reset.
+            landers = self.get_env().get_attr("unwrapped")
+            action = np.array([self.pilot.act(lander) for lander in landers])
+            return action, self.policy.scale_action(action)
+
+        def _excluded_save_params(self) -> list[str]:
+            return [*super()._excluded_save_params(), "pilot", "pilot_steps"]
+
+    Piloted.__name__ = Piloted.__qualname__ = f"Piloted{cls.__name__}"
+    return Piloted
+
+
+@dataclass(frozen=True)
+class PilotWarmup:
+    """The scripted pilot flies a training's first ``steps`` env steps (:func:`piloted`), with
+    ``noise`` on its throttles drawn from a generator seeded with ``seed``."""
+
+    steps: int
+    noise: float
+    seed: int
+
+    def install(self, model: BaseAlgorithm) -> BaseAlgorithm:
+        """Give ``model``, an instance of a :func:`piloted` class, this warm-up's pilot."""
+        model.pilot = ScriptedPilot(noise=self.noise, seed=self.seed)
+        model.pilot_steps = self.steps
+        return model
 
 
 def discount(name: str, settings: AlgoParams) -> float:
@@ -146,16 +198,18 @@ def make_training_env(
     return GuidanceVecEnv(venv, guidance)
 
 
-def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm:
+def make_model(name: str, settings: AlgoParams, env, seed: int, warmup: PilotWarmup | None = None) -> BaseAlgorithm:
     """A new model of algorithm ``name`` in the settings' backend, with the params' settings (their
-    hyperparameter names checked by ``pipeline.params`` against :data:`~pipeline.params.HYPERPARAMETERS`)."""
+    hyperparameter names checked by ``pipeline.params`` against :data:`~pipeline.params.HYPERPARAMETERS`)
+    and, given a ``warmup``, the scripted pilot flying its first steps."""
     extra = {}
     if settings.action_noise_sigma is not None:
         actions = env.action_space.shape[0]
         extra["action_noise"] = OrnsteinUhlenbeckActionNoise(
             mean=np.zeros(actions), sigma=settings.action_noise_sigma * np.ones(actions)
         )
-    model = algorithm(name, settings.backend)(
+    cls = algorithm(name, settings.backend)
+    model = (piloted(cls) if warmup else cls)(
         "MlpPolicy",
         env,
         seed=seed,
@@ -164,7 +218,7 @@ def make_model(name: str, settings: AlgoParams, env, seed: int) -> BaseAlgorithm
         **extra,
         **settings.hyperparameters,
     )
-    return quiet(model)
+    return quiet(warmup.install(model) if warmup else model)
 
 
 def quiet(model: BaseAlgorithm) -> BaseAlgorithm:
@@ -292,9 +346,10 @@ class TrainingDiagnostics(KVWriter):
 def random_state(model: BaseAlgorithm) -> dict:
     """Every random generator a training draws from outside its envs: Python's, NumPy's global (the
     replay buffer's sampling), torch's (SB3's action sampling), the action space's (actions before
-    learning starts), SBX's key for the updates, and the action noise (DDPG's Ornstein-Uhlenbeck
-    process). Loading a model reseeds the generators from the run's seed and each ``learn`` resets
-    the noise, so a resumed run sets them back. (SBX's policy keeps its own keys, saved with it.)"""
+    learning starts), SBX's key for the updates, the action noise (DDPG's Ornstein-Uhlenbeck
+    process) and the scripted pilot's noise in a :class:`PilotWarmup`. Loading a model reseeds the
+    generators from the run's seed and each ``learn`` resets the noise, so a resumed run sets them
+    back. (SBX's policy keeps its own keys, saved with it.)"""
     return {
         "python": random.getstate(),
         "numpy": np.random.get_state(),
@@ -302,6 +357,7 @@ def random_state(model: BaseAlgorithm) -> dict:
         "action_space": copy.deepcopy(model.action_space.np_random.bit_generator.state),
         "model_key": getattr(model, "key", None),
         "action_noise": copy.deepcopy(model.action_noise),
+        "pilot": copy.deepcopy(pilot.rng.bit_generator.state) if (pilot := getattr(model, "pilot", None)) else None,
     }
 
 
@@ -313,6 +369,8 @@ def set_random_state(model: BaseAlgorithm, state: dict) -> None:
     if state["model_key"] is not None:
         model.key = state["model_key"]
     model.action_noise = state["action_noise"]
+    if state.get("pilot") is not None:  # a checkpoint of a run with the pilot warm-up
+        model.pilot.rng.bit_generator.state = state["pilot"]
 
 
 def pending_diagnostics(model: BaseAlgorithm) -> dict:
@@ -428,7 +486,7 @@ def checkpoint_folders(folder: Path) -> list[Path]:
     return sorted(Path(folder).glob("step-*"), reverse=True)
 
 
-def resume(folder: Path, run: dict, name: str, backend: str, env) -> Resumed | None:
+def resume(folder: Path, run: dict, name: str, backend: str, env, warmup: PilotWarmup | None = None) -> Resumed | None:
     """The newest checkpoint in ``folder`` of the same ``run`` (everything that defines it), its envs
     in ``env`` brought back to where they were; None if there is none. A checkpoint that fails to
     load is reported and set aside (renamed ``damaged-step-<n>``) and the one before it is tried."""
@@ -437,7 +495,10 @@ def resume(folder: Path, run: dict, name: str, backend: str, env) -> Resumed | N
             record = json.loads((candidate / Checkpoint.RECORD).read_text())
             if {k: record.get(k) for k in run} != run:
                 continue  # another run's
-            model = quiet(algorithm(name, backend).load(candidate / Checkpoint.MODEL, env=env, force_reset=False))
+            cls = piloted(algorithm(name, backend)) if warmup else algorithm(name, backend)
+            model = quiet(cls.load(candidate / Checkpoint.MODEL, env=env, force_reset=False))
+            if warmup:
+                warmup.install(model)  # its generator's state comes with the run's random state
             if hasattr(model, "load_replay_buffer"):
                 model.load_replay_buffer(candidate / Checkpoint.BUFFER)
             with open(candidate / Checkpoint.STATE, "rb") as file:

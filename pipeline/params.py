@@ -205,6 +205,12 @@ class TrainingParams(_Recorded):
     part_way: float = limits(0.0, 1.0, default=0.0)
     """Share of training episodes that start part way along their path, at a random waypoint
     between the first and the last, in its region (``pipeline.env``); 0: all start at top center."""
+    pilot_steps: int = limits(0, default=0)
+    """Off-policy algorithms (SAC, DDPG): the scripted pilot flies this many of the first env steps
+    in place of the uniform random actions SB3 takes before ``learning_starts``; its transitions stay
+    in the replay buffer (``pipeline.agents.piloted``). Not used by PPO; 0: random warm-up only."""
+    pilot_noise: float = limits(0.0, 1.0, default=0.3)
+    """Standard deviation of the noise added to the pilot's throttles during those steps."""
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import pipeline  # noqa: F401
 from pipeline.agents import (
     Checkpoint,
     GuidedEvalCallback,
+    PilotWarmup,
     TrainingDiagnostics,
     algorithm,
     checkpoint_folders,
@@ -18,11 +19,13 @@ from pipeline.agents import (
     make_guided_env,
     make_model,
     make_training_env,
+    piloted,
     resume,
 )
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
+from pipeline.pilot import ScriptedPilot
 from pipeline.shaping import Shaping
 
 LEXICON = default_lexicon()
@@ -134,13 +137,13 @@ class StopAt(BaseCallback):
         return self.num_timesteps < self.steps
 
 
-def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None, run=None):
+def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None, run=None, warmup=None):
     """Train from scratch (or from ``folder``'s checkpoint) to ``total`` steps; (model, curve, SB3's
     diagnostics without the wall-clock ones)."""
     run = run or {"algo": name, "settings": {"backend": settings.backend}, "encoder_checksum": guidance.checksum}
     env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
-    resumed = resume(folder, run, name, settings.backend, env)
-    model = resumed.model if resumed else make_model(name, settings, env, seed=0)
+    resumed = resume(folder, run, name, settings.backend, env, warmup)
+    model = resumed.model if resumed else make_model(name, settings, env, seed=0, warmup=warmup)
     evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=64, episodes=1)
     diagnostics = TrainingDiagnostics(rows=resumed.diagnostics if resumed else None)
     diagnostics.attach(model)
@@ -177,6 +180,47 @@ def test_a_resumed_run_ends_exactly_as_an_uninterrupted_one(name, backend, param
     assert any(key.startswith("train/") for row in whole_diagnostics for key in row)
     for mine, theirs in zip(policy_parameters(resumed), policy_parameters(whole), strict=True):
         np.testing.assert_array_equal(mine, theirs)
+
+
+def test_a_resumed_run_with_the_pilot_warm_up_ends_exactly_as_an_uninterrupted_one(params, guidance, tmp_path):
+    settings = quick(params.algos["sac"])
+    warmup = PilotWarmup(steps=260, noise=0.3, seed=0)  # the cut (checkpoint at 200) falls inside it
+    whole, whole_curve, _ = train_with_checkpoints("sac", settings, guidance, tmp_path / "whole", 320, warmup=warmup)
+    train_with_checkpoints("sac", settings, guidance, tmp_path / "cut", 320, stop_at=230, warmup=warmup)
+    resumed, resumed_curve, _ = train_with_checkpoints("sac", settings, guidance, tmp_path / "cut", 320, warmup=warmup)
+    assert resumed_curve == whole_curve
+    np.testing.assert_array_equal(resumed.replay_buffer.actions, whole.replay_buffer.actions)
+    for mine, theirs in zip(policy_parameters(resumed), policy_parameters(whole), strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+
+
+@pytest.mark.parametrize("name", ["sac", "ddpg"])
+def test_the_pilot_flies_the_warm_up_and_its_landings_reach_the_buffer_not_the_agent(name, params, guidance, tmp_path):
+    settings = quick(params.algos[name], learning_starts=100)
+    steps = 900  # a noiseless pilot lands a training path in 200-450 steps
+    env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
+    model = make_model(name, settings, env, seed=0, warmup=PilotWarmup(steps=steps, noise=0.0, seed=0))
+    model.learn(steps + 100)
+    outcomes = [episode["is_success"] for episode in model.ep_info_buffer]
+    assert any(outcomes), "no landing among the pilot's flights"
+    # Each stored action is the noiseless pilot's for the state it was taken in: replaying one
+    # env's first actions on a fresh env of the same seed, the pilot asks for the same ones.
+    lander = make_training_env(["te"], 1, guidance, seed=0)
+    lander.reset()
+    pilot = ScriptedPilot()
+    stored = model.replay_buffer.actions[: steps // settings.n_envs, 0]
+    for action in stored[:150]:
+        wanted = pilot.act(lander.get_attr("unwrapped")[0])
+        np.testing.assert_allclose(action, wanted, atol=1e-6)  # the buffer's copy is rescaled to [-1, 1]
+        lander.step(wanted[None])
+    model.save(tmp_path / "model.zip")
+    loaded = algorithm(name, settings.backend).load(tmp_path / "model.zip")
+    assert not hasattr(loaded, "pilot") or loaded.pilot is None
+
+
+def test_the_pilot_warm_up_is_for_off_policy_algorithms_only():
+    with pytest.raises(TypeError, match="off-policy"):
+        piloted(algorithm("ppo"))
 
 
 def test_a_damaged_checkpoint_is_set_aside_and_an_older_one_used(params, guidance, tmp_path, capsys):

@@ -107,7 +107,11 @@ SUMMARY_FILE = "reports/summary.json"
 
 
 # Keys params.yaml gained after the committed seeds ran, with the value that trains as before they existed.
-ADDED_SINCE_THE_SEEDS = {("training", "touchdown_shaping"): 0}
+ADDED_SINCE_THE_SEEDS = {
+    ("training", "touchdown_shaping"): 0,
+    ("training", "pilot_steps"): 0,
+    ("training", "pilot_noise"): 0.3,  # unused while pilot_steps is 0
+}
 
 
 def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():

@@ -32,13 +32,16 @@ from pathlib import Path
 import torch
 from dvclive import Live
 from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from pipeline.agents import (
     MODEL_FILE,
     RECORD_FILE,
     Checkpoint,
     GuidedEvalCallback,
+    PilotWarmup,
     TrainingDiagnostics,
+    algorithm,
     discount,
     make_guided_env,
     make_model,
@@ -94,6 +97,13 @@ def main(argv: list[str] | None = None) -> None:
         training.shaping, training.landing_shaping, training.touchdown_shaping, gamma, training.shaping_form
     )
     env = make_training_env(languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way)
+    # The pilot warm-up is for off-policy learners; PPO learns from its own rollouts only.
+    off_policy = issubclass(algorithm(params.algo, settings.backend), OffPolicyAlgorithm)
+    warmup = None
+    if training.pilot_steps and off_policy:
+        warmup = PilotWarmup(training.pilot_steps, training.pilot_noise, params.seed)
+    elif training.pilot_steps:
+        print(f"train_agent: training.pilot_steps is not used by {params.algo} (on-policy)")
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,
@@ -106,18 +116,19 @@ def main(argv: list[str] | None = None) -> None:
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,
+        **({"pilot_warmup": asdict(warmup)} if warmup else {}),
         "generated": asdict(params.generated[curriculum]) if generator else None,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)
-    resumed = resume(checkpoints, run, params.algo, settings.backend, env)
+    resumed = resume(checkpoints, run, params.algo, settings.backend, env, warmup)
     if resumed is not None:
         print(f"train_agent: resuming {curriculum} from a checkpoint at {resumed.step} steps")
         model = resumed.model
     else:
         Checkpoint(checkpoints, training.checkpoint_every, run).clear()  # another run's, if any
-        model = make_model(params.algo, settings, env, params.seed)
+        model = make_model(params.algo, settings, env, params.seed, warmup)
 
     started = time.perf_counter()
     done_before = model.num_timesteps

@@ -67,9 +67,9 @@ def piloted(cls: type[BaseAlgorithm]) -> type[BaseAlgorithm]:
 
     Set ``model.pilot`` (a :class:`~pipeline.pilot.ScriptedPilot`) and ``model.pilot_steps`` on an
     instance. The pilot's transitions go to the replay buffer like any others, so the critic sees
-    whole flights that reach every waypoint and land from the first update: uniform random actions
-    crash within a few seconds and never touch down on the pad. The env's reward is unchanged. Neither
-    attribute is saved with the model: a saved agent is the algorithm's own class.
+    whole flights that reach every waypoint and land from the first update, where uniform random
+    actions crash within a few seconds and never land. The env's reward is unchanged. Neither
+    attribute is saved with the model: a saved agent loads as the algorithm's own class.
     """
     if not issubclass(cls, OffPolicyAlgorithm):
         raise TypeError(f"the pilot warm-up needs an off-policy algorithm, not {cls.__name__}")

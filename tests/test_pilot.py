@@ -40,3 +40,27 @@ def test_successful_episode_record():
     assert result.completion == 1.0
     assert len(result.trajectory) == result.steps
     assert result.reward > 0  # +200 for the landing outweighs the steps without progress
+
+
+def warm_up_landings(act, steps: int = 5000) -> tuple[int, int]:
+    """(episodes, landings) in ``steps`` env steps on the Telugu training paths, seed 0."""
+    env = gym.make("GuidedLunarLander-v0", languages=["te"])
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    episodes = landings = 0
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(act(env))
+        if terminated or truncated:
+            episodes, landings = episodes + 1, landings + info["is_success"]
+            env.reset()
+    return episodes, landings
+
+
+def test_the_pilot_warm_up_lands_where_random_actions_never_do():
+    """What ``training.pilot_steps`` gives an off-policy learner's first replay buffer
+    (``docs/design.md``, *Pilot warm-up*): SB3's uniform random warm-up never lands."""
+    episodes, landings = warm_up_landings(lambda env: env.action_space.sample())
+    assert episodes > 20 and landings == 0
+    pilot = ScriptedPilot(noise=0.3, seed=0)
+    episodes, landings = warm_up_landings(lambda env: pilot.act(env.unwrapped))
+    assert episodes >= 10 and landings == episodes

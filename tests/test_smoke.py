@@ -294,16 +294,21 @@ def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_p
         (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
 
 
-def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project):
+def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project, tiny_params_document):
     """Last in this module: the experiments leave their results in the workspace. Every algorithm
-    trains through the real stage: SAC (SBX) above, PPO (SB3) and DDPG (SBX) here."""
+    trains through the real stage: SAC (SBX) above, PPO (SB3) and DDPG (SBX) here, with the pilot
+    warm-up asked for, which the off-policy DDPG uses and the on-policy PPO says it does not."""
     for algo, backend in (("ppo", "sb3"), ("ddpg", "sbx")):
-        output = dvc("exp", "run", "-S", f"algo={algo}", "-S", f"{algo}.backend={backend}", cwd=project)
+        overrides = ["-S", f"algo={algo}", "-S", f"{algo}.backend={backend}", "-S", "training.pilot_steps=120"]
+        output = dvc("exp", "run", *overrides, cwd=project)
         assert "Running stage 'train_agent@telugu'" in output and "Running stage 'train_agent@multi'" in output
         assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
+        assert ("training.pilot_steps is not used by ppo" in output) == (algo == "ppo")
         for curriculum in ("telugu", "multi"):
             record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
             assert record["algo"] == algo and record["settings"]["backend"] == backend
+            warmup = {"steps": 120, "noise": tiny_params_document["training"]["pilot_noise"], "seed": 0}
+            assert record.get("pilot_warmup") == (warmup if algo == "ddpg" else None)
 
 
 def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:

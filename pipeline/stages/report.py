@@ -32,6 +32,15 @@ PAD_HALF_WIDTH = 2.0  # LunarLander's helipad: 2 of its 10 terrain chunks of 2 w
 CURVE_TABLE_ROWS = 12  # rows of the training-curve table on the page (the TSVs have them all)
 
 
+def pilot_warmup_note(records: dict[str, dict]) -> str:
+    """What the agents' records say of the pilot warm-up (``training.pilot_steps``; the curricula
+    share the training params), if they used it."""
+    warmup = next((r["pilot_warmup"] for r in records.values() if r.get("pilot_warmup")), None)
+    if warmup is None:
+        return ""
+    return f", the scripted pilot flying the first {warmup['steps']:,} env steps (noise {warmup['noise']:g})"
+
+
 def read_json(file: Path, made_by: str) -> dict:
     if not file.exists():
         raise FileNotFoundError(
@@ -247,6 +256,7 @@ def main() -> None:
             f"training reward shaping {params.training.shaping:g} (progress) and "
             f"{params.training.landing_shaping:g} (landing)"
             + (f", {params.training.touchdown_shaping:g} (touchdown)" if params.training.touchdown_shaping else "")
+            + pilot_warmup_note(records)
             + f", {params.evaluate.episodes} evaluation episodes "
             f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
             "",

@@ -109,6 +109,14 @@ class PilotWarmup:
         return model
 
 
+def pilot_warmup(name: str, backend: str, steps: int, noise: float, seed: int) -> PilotWarmup | None:
+    """The warm-up of ``steps`` pilot-flown steps for algorithm ``name``; None when there are none or
+    the algorithm is on-policy (PPO learns from its own rollouts only, :func:`piloted` needs a buffer)."""
+    if not steps or not issubclass(algorithm(name, backend), OffPolicyAlgorithm):
+        return None
+    return PilotWarmup(steps, noise, seed)
+
+
 def discount(name: str, settings: AlgoParams) -> float:
     """The gamma algorithm ``name`` trains with: its hyperparameter, else the class's default."""
     default = inspect.signature(algorithm(name, settings.backend).__init__).parameters["gamma"].default

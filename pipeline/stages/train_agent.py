@@ -32,20 +32,18 @@ from pathlib import Path
 import torch
 from dvclive import Live
 from stable_baselines3.common.callbacks import CallbackList
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from pipeline.agents import (
     MODEL_FILE,
     RECORD_FILE,
     Checkpoint,
     GuidedEvalCallback,
-    PilotWarmup,
     TrainingDiagnostics,
-    algorithm,
     discount,
     make_guided_env,
     make_model,
     make_training_env,
+    pilot_warmup,
     resume,
 )
 from pipeline.evaluation import route_generator
@@ -97,12 +95,8 @@ def main(argv: list[str] | None = None) -> None:
         training.shaping, training.landing_shaping, training.touchdown_shaping, gamma, training.shaping_form
     )
     env = make_training_env(languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way)
-    # The pilot warm-up is for off-policy learners; PPO learns from its own rollouts only.
-    off_policy = issubclass(algorithm(params.algo, settings.backend), OffPolicyAlgorithm)
-    warmup = None
-    if training.pilot_steps and off_policy:
-        warmup = PilotWarmup(training.pilot_steps, training.pilot_noise, params.seed)
-    elif training.pilot_steps:
+    warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
+    if training.pilot_steps and warmup is None:
         print(f"train_agent: training.pilot_steps is not used by {params.algo} (on-policy)")
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {

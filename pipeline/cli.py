@@ -102,19 +102,25 @@ def _compare(args: argparse.Namespace) -> int:
         averages_markdown,
         comparison_markdown,
         exp_show_document,
+        select_runs,
         summary_document,
         summary_markdown,
     )
 
     try:
         if args.input is None:
-            document = exp_show_document()
+            document = exp_show_document(all_commits=args.experiments is not None)
         else:
             try:
                 with open(args.input, encoding="utf-8") as f:
                     document = json.load(f)
             except (OSError, json.JSONDecodeError) as error:
                 raise CompareError(f"cannot read {args.input} as `dvc exp show --json` output: {error}") from None
+        if args.experiments is not None:
+            document = select_runs(document, args.experiments)
+            if args.save is not None:
+                with open(args.save, "w", encoding="utf-8") as f:
+                    f.write(json.dumps(document, indent=1, ensure_ascii=False) + "\n")
         if args.seeds:
             summary = summary_document(document)
             if args.summary is not None:
@@ -203,6 +209,15 @@ def main(argv: list[str] | None = None) -> int:
         "three-algorithm tables (per curriculum and suite) as Markdown, from the experiments' evaluations.",
     )
     compare.add_argument("--input", metavar="FILE", help="a saved `dvc exp show --json` (default: run it)")
+    compare.add_argument(
+        "--experiments",
+        metavar="PATTERN",
+        help="only the experiments named like PATTERN (shell-style: 'pilot20k-seed*'), on any commit, not the "
+        "workspace or the commits they were queued on: a trial's runs",
+    )
+    compare.add_argument(
+        "--save", metavar="FILE", help="with --experiments: also write the runs chosen, a document --input reads"
+    )
     compare.add_argument(
         "--seeds",
         action="store_true",

@@ -9,6 +9,7 @@ workspace first, then the experiments as ``dvc exp show`` lists them); the table
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import subprocess
 from collections.abc import Iterator
@@ -37,14 +38,15 @@ class CompareError(PipelineError, RuntimeError):
     """The experiments document is not what ``dvc exp show --json`` writes, or has no evaluations."""
 
 
-def exp_show_document() -> list:
-    """Run ``dvc exp show --json`` in the current folder."""
+def exp_show_document(all_commits: bool = False) -> list:
+    """Run ``dvc exp show --json`` in the current folder (``--all-commits``: every commit's experiments)."""
+    command = ["dvc", "exp", "show", "--json", *(["--all-commits"] if all_commits else [])]
     try:
-        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True, check=True)
+        done = subprocess.run(command, capture_output=True, text=True, check=True)
     except FileNotFoundError:
         raise CompareError("`dvc` is not on PATH: activate the project's environment") from None
     except subprocess.CalledProcessError as error:
-        raise CompareError(f"`dvc exp show --json` failed: {error.stderr.strip()}") from None
+        raise CompareError(f"`{' '.join(command)}` failed: {error.stderr.strip()}") from None
     return json.loads(done.stdout)
 
 
@@ -73,6 +75,40 @@ def _name_and_params(run: dict) -> tuple[str, dict]:
     """A run's experiment name (or revision) and its ``params.yaml`` values."""
     params = (((run["data"].get("params") or {}).get("params.yaml") or {}).get("data")) or {}
     return run.get("name") or run.get("rev") or "?", params
+
+
+def select_runs(document, pattern: str) -> list[dict]:
+    """The finished experiments whose name matches ``pattern`` (``fnmatch``: ``"pilot20k-seed*"``),
+    as a document of their own, without the commits they were queued on: a trial's runs.
+
+    ``dvc exp show`` gives an experiment the baseline's metrics files for every stage it did not
+    run (a trial of ``evaluate@telugu`` keeps the baseline's multi-language evaluation), so what
+    equals the baseline is left out: a curriculum's evaluation files whose agent metrics equal the
+    baseline's (its pilot's may rightly be equal: the same episodes), any other file equal to it.
+    """
+    chosen, finished = [], set()
+    for commit in document if isinstance(document, list) else [document]:
+        baseline = (commit.get("data") or {}).get("metrics") or {}
+        for run in _runs(commit.get("experiments") or []):
+            name = run.get("name")
+            finished.add(name or run.get("rev") or "?")
+            if not (name and fnmatch.fnmatchcase(name, pattern)):
+                continue
+            metrics = (run["data"].get("metrics") or {}).items()
+            data = {**run["data"], "metrics": {f: e for f, e in metrics if not _inherited(f, dict(metrics), baseline)}}
+            chosen.append({**{k: v for k, v in run.items() if k not in ("experiments", "revs")}, "data": data})
+    if not chosen:
+        raise CompareError(
+            f"no finished experiment is named like {pattern!r}; finished: {', '.join(sorted(finished)) or 'none'}"
+        )
+    return chosen
+
+
+def _inherited(file: str, metrics: dict, baseline: dict) -> bool:
+    """Whether a run's metrics ``file`` is its baseline's, not rebuilt (see :func:`select_runs`)."""
+    kind = _evaluation_file(file)
+    decisive = f"{METRICS_PREFIX}{kind[0]}/metrics.json" if kind is not None else file
+    return decisive in baseline and metrics.get(decisive) == baseline[decisive]
 
 
 def _evaluation_file(file: str) -> tuple[str, str] | None:

@@ -11,6 +11,7 @@ from pipeline.compare import (
     comparison_markdown,
     mean_interval,
     runs_by_algo,
+    select_runs,
     summary_document,
     summary_markdown,
 )
@@ -164,6 +165,66 @@ def test_seed_summary_leaves_out_runs_with_other_settings():
     assert summary["left_out"] == ["exp-seed2"]
     assert summary["encoders"]["seeds"] == [0, 1]
     assert "Left out, their params differ in more than the seed: exp-seed2." in summary_markdown(summary)
+
+
+def trial_document() -> list[dict]:
+    """A commit whose own run has the default params, and a trial queued on it: three seeds with
+    ``training.pilot_steps`` changed, named ``trial-seed<s>``, beside an unrelated experiment."""
+    trial = seeded_runs([(100.0, 1.0), (200.0, 0.5), (300.0, 0.75)])
+    for entry in trial:
+        entry["name"] = entry["name"].replace("exp-", "trial-")
+        entry["data"]["params"]["params.yaml"]["data"]["training"] = {"pilot_steps": 20000}
+    baseline, other = seeded_runs([(-50.0, 0.0), (1.0, 1.0)])
+    other["name"] = "other"
+    baseline["data"]["metrics"]["reports/embeddings/metrics.json"] = {"data": {"pair_accuracy": 0.9}}
+    return [
+        {**baseline, "name": None, "rev": "workspace"},
+        {
+            **baseline,
+            "name": "main",
+            "experiments": [{"revs": [e], "executor": None, "name": e["name"]} for e in [*trial, other]],
+        },
+    ]
+
+
+def test_a_trial_is_summarized_without_the_commit_it_was_queued_on():
+    document = trial_document()
+    # Unselected, the commit's own run (seed 0, other params) is the reference: the trial is left out.
+    assert summary_document(document)["left_out"] == ["trial-seed0", "trial-seed1", "trial-seed2"]
+    summary = summary_document(select_runs(document, "trial-seed*"))
+    assert "left_out" not in summary
+    assert summary["sac"]["telugu"]["seen"]["success"]["per_seed"] == [1.0, 0.5, 0.75]
+    assert summary["encoders"]["seeds"] == [0, 1, 2]
+    with pytest.raises(CompareError, match=r"named like 'pilot\*'; finished: other, trial-seed0"):
+        select_runs(document, "pilot*")
+
+
+def test_metrics_an_experiment_did_not_rebuild_are_not_taken_for_its_own():
+    document = trial_document()
+    multi = {"reports/eval/multi/metrics.json": {"data": {"seen": metrics(5.0, 0.5, 187.19)}}}
+    document[1]["data"]["metrics"].update(multi)  # the commit's own run evaluated multi too
+    trials = [run["revs"][0] for run in document[1]["experiments"]]
+    for entry in trials:
+        entry["data"]["metrics"].update(multi)  # `dvc exp show` shows the baseline's file
+    trials[0]["data"]["metrics"]["reports/eval/multi/metrics.json"] = {"data": {"seen": metrics(7.0, 0.7, 187.19)}}
+    summary = summary_document(select_runs(document, "trial-*"))
+    assert summary["sac"]["multi"]["seen"]["seeds"] == [0]  # the one trial that evaluated multi itself
+    assert summary["sac"]["telugu"]["seen"]["seeds"] == [0, 1, 2]
+    # The pilot flies the same episodes for the same seed: equal to the baseline's, and the trial's own.
+    assert summary["sac"]["pilot"]["telugu"]["seen"]["seeds"] == [0, 1, 2]
+
+
+def test_compare_selects_experiments_by_name(tmp_path, capsys):
+    file = tmp_path / "exp.json"
+    file.write_text(json.dumps(trial_document()), encoding="utf-8")
+    saved = tmp_path / "trial.json"
+    assert main(["compare", "--seeds", "--input", str(file), "--experiments", "trial-*", "--save", str(saved)]) == 0
+    out = capsys.readouterr().out
+    assert "| sac | telugu | seen | 0, 1, 2 | 75% [" in out and "Left out" not in out
+    assert main(["compare", "--seeds", "--input", str(saved)]) == 0
+    assert capsys.readouterr().out == out
+    assert main(["compare", "--seeds", "--input", str(file), "--experiments", "nothing*"]) == 2
+    assert "no finished experiment is named like 'nothing*'" in capsys.readouterr().err
 
 
 def test_compare_seeds_writes_the_summary_file(tmp_path, capsys):

@@ -87,9 +87,12 @@ def select_runs(document, pattern: str) -> list[dict]:
     baseline's (its pilot's may rightly be equal: the same episodes), any other file equal to it.
     """
     chosen, finished = [], set()
-    for commit in document if isinstance(document, list) else [document]:
-        baseline = (commit.get("data") or {}).get("metrics") or {}
-        for run in _runs(commit.get("experiments") or []):
+    for entry in document if isinstance(document, list) else [document]:
+        if entry.get("experiments"):  # a commit of `dvc exp show`, with the experiments queued on it
+            baseline, runs = (entry.get("data") or {}).get("metrics") or {}, _runs(entry["experiments"])
+        else:  # a commit without experiments, or a run of a document this function wrote (`--save`)
+            baseline, runs = {}, _runs([entry] if entry.get("name") else [])
+        for run in runs:
             name = run.get("name")
             finished.add(name or run.get("rev") or "?")
             if not (name and fnmatch.fnmatchcase(name, pattern)):

@@ -223,6 +223,8 @@ def test_compare_selects_experiments_by_name(tmp_path, capsys):
     assert "| sac | telugu | seen | 0, 1, 2 | 75% [" in out and "Left out" not in out
     assert main(["compare", "--seeds", "--input", str(saved)]) == 0
     assert capsys.readouterr().out == out
+    assert main(["compare", "--seeds", "--input", str(saved), "--experiments", "trial-seed[01]"]) == 0
+    assert "| sac | telugu | seen | 0, 1 |" in capsys.readouterr().out
     assert main(["compare", "--seeds", "--input", str(file), "--experiments", "nothing*"]) == 2
     assert "no finished experiment is named like 'nothing*'" in capsys.readouterr().err
 

@@ -55,7 +55,7 @@ training:
   shaping: 10.0          # training reward only: + this much per world unit flown along the path (0: paper reward)
   landing_shaping: 20    # training reward only: + this much per world unit the final approach nears the pad's center line
   touchdown_shaping: 0  # training reward only: units of Gymnasium's landing shaping (speed, tilt, legs, hold) near the pad
-  shaping_form: undiscounted  # phi(s') - phi(s); `discounted` keeps the optimal policy but learned nothing here (README)
+  shaping_form: undiscounted  # phi(s') - phi(s); `discounted` keeps the optimal policy, learns here only with pilot_steps (README)
   part_way: 0.0          # share of training episodes that start at a random later waypoint of their path
   pilot_steps: 0         # SAC, DDPG: the scripted pilot flies this many first env steps instead of random actions
   pilot_noise: 0.3       # std of the noise on the pilot's throttles during those steps

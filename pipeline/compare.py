@@ -97,8 +97,8 @@ def select_runs(document, pattern: str) -> list[dict]:
             finished.add(name or run.get("rev") or "?")
             if not (name and fnmatch.fnmatchcase(name, pattern)):
                 continue
-            metrics = (run["data"].get("metrics") or {}).items()
-            data = {**run["data"], "metrics": {f: e for f, e in metrics if not _inherited(f, dict(metrics), baseline)}}
+            own = run["data"].get("metrics") or {}
+            data = {**run["data"], "metrics": {f: e for f, e in own.items() if not _inherited(f, own, baseline)}}
             chosen.append({**{k: v for k, v in run.items() if k not in ("experiments", "revs")}, "data": data})
     if not chosen:
         raise CompareError(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
 from pipeline.lexicon import InstructionError
@@ -94,8 +95,12 @@ def _ship(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_json(file: str, document, indent: int) -> None:
+    with open(file, "w", encoding="utf-8") as f:
+        f.write(json.dumps(document, indent=indent, ensure_ascii=False) + "\n")
+
+
 def _compare(args: argparse.Namespace) -> int:
-    import json
 
     from pipeline.compare import (
         CompareError,
@@ -119,13 +124,11 @@ def _compare(args: argparse.Namespace) -> int:
         if args.experiments is not None:
             document = select_runs(document, args.experiments)
             if args.save is not None:
-                with open(args.save, "w", encoding="utf-8") as f:
-                    f.write(json.dumps(document, indent=1, ensure_ascii=False) + "\n")
+                _write_json(args.save, document, indent=1)
         if args.seeds:
             summary = summary_document(document)
             if args.summary is not None:
-                with open(args.summary, "w", encoding="utf-8") as f:
-                    f.write(json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
+                _write_json(args.summary, summary, indent=2)
             print(summary_markdown(summary))
         else:
             print(averages_markdown(document) if args.averages else comparison_markdown(document))

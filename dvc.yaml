@@ -146,7 +146,7 @@ stages:
 
   train_agent:
     matrix:
-      curriculum: [telugu, multi]
+      curriculum: [telugu, multi, generated]
     cmd: python -m pipeline.stages.train_agent ${item.curriculum}
     deps:
       - pipeline/errors.py
@@ -189,7 +189,7 @@ stages:
 
   evaluate:
     matrix:
-      curriculum: [telugu, multi]
+      curriculum: [telugu, multi, generated]
     cmd: python -m pipeline.stages.evaluate ${item.curriculum}
     deps:
       - pipeline/errors.py
@@ -283,16 +283,22 @@ metrics:
   - reports/encoders/metrics.json
   - reports/training/telugu/metrics.json
   - reports/training/multi/metrics.json
+  - reports/training/generated/metrics.json
   - reports/eval/telugu/metrics.json
   - reports/eval/multi/metrics.json
+  - reports/eval/generated/metrics.json
   - reports/eval/telugu/pilot.json
   - reports/eval/multi/pilot.json
+  - reports/eval/generated/pilot.json
   - reports/eval/telugu/ablations/text_zeroed.json
   - reports/eval/telugu/ablations/text_shuffled.json
   - reports/eval/telugu/ablations/frame_zeroed.json
   - reports/eval/multi/ablations/text_zeroed.json
   - reports/eval/multi/ablations/text_shuffled.json
   - reports/eval/multi/ablations/frame_zeroed.json
+  - reports/eval/generated/ablations/text_zeroed.json
+  - reports/eval/generated/ablations/text_shuffled.json
+  - reports/eval/generated/ablations/frame_zeroed.json
 
 plots:
   - encoder loss (paper Figure 6):
@@ -309,6 +315,7 @@ plots:
       y:
         reports/training/telugu/plots/metrics/eval/success_rate.tsv: success_rate
         reports/training/multi/plots/metrics/eval/success_rate.tsv: success_rate
+        reports/training/generated/plots/metrics/eval/success_rate.tsv: success_rate
       x_label: env steps
   - training reward (paper Figure 7):
       template: linear
@@ -316,6 +323,7 @@ plots:
       y:
         reports/training/telugu/plots/metrics/eval/mean_reward.tsv: mean_reward
         reports/training/multi/plots/metrics/eval/mean_reward.tsv: mean_reward
+        reports/training/generated/plots/metrics/eval/mean_reward.tsv: mean_reward
       x_label: env steps
       y_label: paper reward (evaluation)
   - training episode length (paper Figure 7):
@@ -324,6 +332,7 @@ plots:
       y:
         reports/training/telugu/plots/metrics/eval/mean_length.tsv: mean_length
         reports/training/multi/plots/metrics/eval/mean_length.tsv: mean_length
+        reports/training/generated/plots/metrics/eval/mean_length.tsv: mean_length
       x_label: env steps
   - evaluation success per path (paper Tables 3-5):
       template: bar_horizontal
@@ -331,6 +340,7 @@ plots:
       y:
         reports/eval/telugu/paths.csv: label
         reports/eval/multi/paths.csv: label
+        reports/eval/generated/paths.csv: label
       x_label: success rate (agent)
   - evaluation reward per path (paper Tables 3-5):
       template: bar_horizontal
@@ -338,4 +348,14 @@ plots:
       y:
         reports/eval/telugu/paths.csv: label
         reports/eval/multi/paths.csv: label
+        reports/eval/generated/paths.csv: label
       x_label: paper reward (agent, mean)
+  - reports/training/telugu/diagnostics/plots/metrics:  # SB3's own diagnostics (losses, entropy coefficient, fps), one plot each
+      x: step
+      x_label: env steps
+  - reports/training/multi/diagnostics/plots/metrics:  # SB3's own diagnostics (losses, entropy coefficient, fps), one plot each
+      x: step
+      x_label: env steps
+  - reports/training/generated/diagnostics/plots/metrics:  # SB3's own diagnostics (losses, entropy coefficient, fps), one plot each
+      x: step
+      x_label: env steps

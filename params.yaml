@@ -44,9 +44,10 @@ encoders:
 # --- RL agents (stage train_agent, a matrix over the curricula) ---
 algo: sac                # sac, ppo or ddpg: `dvc exp run -S algo=ppo`
 
-curricula:               # the paper's two experiments (a curriculum with `generate: {min_waypoints: 3,
-  telugu: {languages: [te]}              # max_waypoints: 8}` draws a new route every episode instead:
-  multi: {languages: [en, te, ta, ml]}   # README, "The generated curriculum")
+curricula:               # the paper's two experiments, and a route drawn afresh every episode (README,
+  telugu: {languages: [te]}              # "The generated curriculum"): never a route of an evaluation suite
+  multi: {languages: [en, te, ta, ml]}
+  generated: {languages: [en, te, ta, ml], generate: {min_waypoints: 3, max_waypoints: 8}}
 
 training:
   eval_every: 10000      # env steps between evaluations on the curriculum's paths
@@ -57,14 +58,14 @@ training:
   touchdown_shaping: 0  # training reward only: units of Gymnasium's landing shaping (speed, tilt, legs, hold) near the pad
   shaping_form: undiscounted  # phi(s') - phi(s); `discounted` keeps the optimal policy, learns here only with pilot_steps (README)
   part_way: 0.0          # share of training episodes that start at a random later waypoint of their path
-  pilot_steps: 0         # SAC, DDPG: the scripted pilot flies this many first env steps instead of random actions
+  pilot_steps: 20000     # SAC, DDPG: the scripted pilot flies this many first env steps instead of random actions
   pilot_noise: 0.3       # std of the noise on the pilot's throttles during those steps
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to
 # the backend's class as keyword arguments). Steps are sized for the 2-core machine; the
 # paper's (Table 1) are in the README: e.g. `dvc exp run -S sac.steps.telugu=30000000`.
 sac:
-  steps: {telugu: 150000, multi: 200000}
+  steps: {telugu: 150000, multi: 200000, generated: 200000}
   n_envs: 4                 # frames embedded in one batch; one update per env step all the same
   backend: sbx              # sbx (JAX, ~1.7x faster here) or sb3 (PyTorch): the same algorithm
   net_arch: [256, 256]      # Zoo: [400, 300]
@@ -80,7 +81,7 @@ sac:
     learning_starts: 5000   # Zoo: 10000
 
 ppo:
-  steps: {telugu: 500000, multi: 500000}
+  steps: {telugu: 500000, multi: 500000, generated: 500000}
   n_envs: 16
   backend: sb3
   net_arch: [64, 64]
@@ -93,7 +94,7 @@ ppo:
     ent_coef: 0.01
 
 ddpg:
-  steps: {telugu: 200000, multi: 250000}
+  steps: {telugu: 200000, multi: 250000, generated: 250000}
   n_envs: 1
   backend: sb3
   net_arch: [400, 300]
@@ -115,3 +116,4 @@ evaluate:
   suites:                # besides `seen` (the curriculum's training paths), always flown
     telugu: [unseen_telugu]          # paper Table 3
     multi: [mixed, unseen_multi]     # paper Tables 4 and 5
+    generated: [mixed, unseen_telugu, unseen_multi]

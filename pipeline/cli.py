@@ -190,8 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     fly.add_argument("instruction", help='e.g. "top center, మధ్య కుడి, நடு மையம், bottom center"')
     fly.add_argument(
         "--curriculum",
-        default="multi",
-        help="which trained agent flies: a curriculum of params.yaml or of the shipped agents (default: multi)",
+        default="generated",
+        help="which trained agent flies: a curriculum of params.yaml or of the shipped agents (default: "
+        "generated, trained on drawn routes in four languages: the one that follows new instructions)",
     )
     fly.add_argument("--seed", type=int, default=0, help="env seed: terrain and initial push (default 0)")
     fly.add_argument("--gif", metavar="FILE", help="also write the flight as an animated GIF")

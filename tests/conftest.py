@@ -35,6 +35,8 @@ def tiny_document(document: dict) -> dict:
     """The default params shrunk to seconds per stage (agents: a few hundred steps)."""
     tiny = with_overrides(document, TINY_OVERRIDES)
     tiny["training"] = {**document["training"], "eval_every": 100, "eval_episodes": 1, "checkpoint_every": 100}
+    if tiny["training"]["pilot_steps"]:  # the pilot flies part of the tiny training, the agent the rest
+        tiny["training"]["pilot_steps"] = 100
     holdout = {**document["evaluate"]["holdout"], "paths": 2, "episodes": 1}
     tiny["evaluate"] = {**document["evaluate"], "episodes": 1, "ablation_episodes": 1, "holdout": holdout}
     for algo in ("sac", "ppo", "ddpg"):

@@ -271,19 +271,19 @@ def test_fly_without_a_trained_agent_names_the_stage(project_folder, capsys):
 
 
 def test_fly_with_a_damaged_agent_is_a_set_up_error(project_folder, capsys):
-    agent = project_folder / "models/agents/multi"
+    agent = project_folder / "models/agents/generated"  # the curriculum `fly` takes by default
     agent.mkdir(parents=True)
     (agent / "model.zip").write_bytes(b"not a zip")
     (agent / "agent.json").write_text("{truncated", encoding="utf-8")
     assert main(["fly", "top center, middle center, bottom center"]) == 2
     err = capsys.readouterr().err
-    assert "cannot load your own run's agent (models/agents/multi)" in err and "train_agent@multi" in err
+    assert "cannot load your own run's agent (models/agents/generated)" in err and "train_agent@generated" in err
 
 
 @pytest.mark.parametrize("curriculum", ["kannada", "../../etc", "/tmp/agent"])
 def test_fly_takes_only_a_curriculum_of_the_params(project_folder, capsys, curriculum):
     assert main(["fly", "top center, middle center, bottom center", "--curriculum", curriculum]) == 2
-    assert "curricula (params.yaml, shipped agents): multi, telugu" in capsys.readouterr().err
+    assert "curricula (params.yaml, shipped agents): generated, multi, telugu" in capsys.readouterr().err
 
 
 def test_fly_checks_the_gif_path_before_flying(project_folder, capsys):

@@ -31,8 +31,10 @@ STAGES = (
     "embedding_report",
     "train_agent@telugu",
     "train_agent@multi",
+    "train_agent@generated",
     "evaluate@telugu",
     "evaluate@multi",
+    "evaluate@generated",
     "report",
 )
 MAX_FIGURE_BYTES = 400_000  # small enough to commit
@@ -125,8 +127,8 @@ def test_embedding_report_writes_every_file_it_declares(project):
     assert 0.0 <= metrics["cross_language_agreement"] <= 1.0
 
 
-@pytest.mark.parametrize("curriculum", ["telugu", "multi"])
-def test_tiny_agents_are_trained_for_both_curricula(project, curriculum):
+@pytest.mark.parametrize("curriculum", ["telugu", "multi", "generated"])
+def test_tiny_agents_are_trained_for_every_curriculum(project, curriculum):
     record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
     assert record["algo"] == "sac" and record["curriculum"] == curriculum
     assert record["steps"] >= 200 and len(record["encoder_checksum"]) == 64
@@ -140,13 +142,20 @@ def test_tiny_agents_are_trained_for_both_curricula(project, curriculum):
 def test_metrics_and_plots_are_wired(project):
     shown = dvc("metrics", "show", cwd=project)
     assert "pair_accuracy" in shown and "best_validation_loss" in shown
-    plots = dvc("plots", "show", "--json", cwd=project)
-    assert "loss.tsv" in plots
+    plots = json.loads(dvc("plots", "show", "--json", cwd=project))
+    assert not plots.get("errors"), plots.get("errors")  # every declared plot file is there
+    assert "loss.tsv" in json.dumps(plots["data"]["encoder loss (paper Figure 6)"])
+    for curriculum in ("telugu", "multi", "generated"):  # SB3's own diagnostics, one plot each
+        assert f"reports/training/{curriculum}/diagnostics/plots/metrics/train/critic_loss.tsv" in plots["data"]
 
 
 @pytest.mark.parametrize(
     ("curriculum", "suites"),
-    [("telugu", ["seen", "unseen_telugu", "holdout"]), ("multi", ["seen", "mixed", "unseen_multi", "holdout"])],
+    [
+        ("telugu", ["seen", "unseen_telugu", "holdout"]),
+        ("multi", ["seen", "mixed", "unseen_multi", "holdout"]),
+        ("generated", ["seen", "mixed", "unseen_telugu", "unseen_multi", "holdout"]),
+    ],
 )
 def test_evaluation_writes_metrics_per_suite_and_every_episode(project, curriculum, suites):
     folder = project / "reports/eval" / curriculum
@@ -189,8 +198,9 @@ def test_dvc_metrics_show_stays_readable(project):
     document = json.loads(shown)
     files = next(iter(document.values()))["data"]
     for name in ("metrics.json", "pilot.json", "ablations/text_zeroed.json"):
-        data = files[f"reports/eval/multi/{name}"]["data"]
-        numbers = sum(len(v) if isinstance(v, list) else 1 for entry in data.values() for v in entry.values())
+        data = files[f"reports/eval/generated/{name}"]["data"]
+        # What `dvc metrics show` prints: the numbers (the intervals and nulls it leaves out).
+        numbers = sum(isinstance(v, int | float) for entry in data.values() for v in entry.values())
         assert numbers <= 60, (name, numbers)
 
 
@@ -276,7 +286,7 @@ def test_an_evaluation_param_change_reruns_only_evaluate_and_report(project, tin
     try:
         dry = dvc("repro", "--dry", cwd=project)
         ran = set(re.findall(r"Running stage '([^']+)'", dry))
-        assert ran == {"evaluate@telugu", "evaluate@multi", "report"}
+        assert ran == {"evaluate@telugu", "evaluate@multi", "evaluate@generated", "report"}
     finally:
         (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
 
@@ -286,7 +296,8 @@ def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_p
     changed = with_overrides(tiny_params_document, {"ppo": {"n_envs": 3}, "ddpg": {"action_noise_sigma": 0.2}})
     (project / "params.yaml").write_text(yaml.safe_dump(changed, allow_unicode=True), encoding="utf-8")
     try:
-        assert "up to date" in dvc("status", "train_agent@telugu", "train_agent@multi", cwd=project)
+        agents = ("train_agent@telugu", "train_agent@multi", "train_agent@generated")
+        assert "up to date" in dvc("status", *agents, cwd=project)
         sac = with_overrides(tiny_params_document, {"sac": {"n_envs": 1}})
         (project / "params.yaml").write_text(yaml.safe_dump(sac, allow_unicode=True), encoding="utf-8")
         assert "modified:           sac" in dvc("status", "train_agent@telugu", cwd=project)
@@ -301,10 +312,10 @@ def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project, tiny_pa
     for algo, backend in (("ppo", "sb3"), ("ddpg", "sbx")):
         overrides = ["-S", f"algo={algo}", "-S", f"{algo}.backend={backend}", "-S", "training.pilot_steps=120"]
         output = dvc("exp", "run", *overrides, cwd=project)
-        assert "Running stage 'train_agent@telugu'" in output and "Running stage 'train_agent@multi'" in output
+        assert all(f"Running stage 'train_agent@{c}'" in output for c in ("telugu", "multi", "generated"))
         assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
         assert ("training.pilot_steps is not used by ppo" in output) == (algo == "ppo")
-        for curriculum in ("telugu", "multi"):
+        for curriculum in ("telugu", "multi", "generated"):
             record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
             assert record["algo"] == algo and record["settings"]["backend"] == backend
             warmup = {"steps": 120, "noise": tiny_params_document["training"]["pilot_noise"], "seed": 0}

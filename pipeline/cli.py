@@ -101,7 +101,6 @@ def _write_json(file: str, document, indent: int) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
-
     from pipeline.compare import (
         CompareError,
         averages_markdown,

@@ -26,6 +26,12 @@ def with_overrides(document: dict, overrides: dict) -> dict:
     return merged
 
 
+def shown_numbers(metrics: dict) -> int:
+    """How many numbers ``dvc metrics show`` prints for a per-suite metrics file (it leaves out the
+    intervals, which are lists, and nulls)."""
+    return sum(isinstance(v, int | float) for entry in metrics.values() for v in entry.values())
+
+
 @pytest.fixture(scope="session")
 def default_params_document() -> dict:
     return yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 import yaml
-from conftest import ROOT
+from conftest import ROOT, shown_numbers
 
 from pipeline.compare import (
     averages_markdown,
@@ -49,9 +49,7 @@ def test_evaluation_metrics_have_the_evaluate_stages_schema(curriculum):
         assert entry["faithful_rate"] <= entry["success_rate"]
         per_path = PARAMS.evaluate.holdout.episodes if name == HOLDOUT else PARAMS.evaluate.episodes
         assert entry["episodes"] % per_path == 0
-    # `dvc metrics show` stays readable: it prints the numbers (the intervals and nulls it leaves out).
-    numbers = sum(isinstance(v, int | float) for entry in metrics.values() for v in entry.values())
-    assert numbers <= 60
+    assert shown_numbers(metrics) <= 60  # `dvc metrics show` stays readable
     for condition in ("pilot", *(f"ablations/{a}" for a in ABLATIONS)):
         assert list(read(f"reports/eval/{curriculum}/{condition}.json")) == suites
 

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import ROOT, policy_parameters, with_overrides
+from conftest import ROOT, policy_parameters, shown_numbers, with_overrides
 
 from pipeline.evaluation import ABLATIONS, SUMMARY_KEYS
 from pipeline.params import RECORD_VARIABLE
@@ -199,9 +199,7 @@ def test_dvc_metrics_show_stays_readable(project):
     files = next(iter(document.values()))["data"]
     for name in ("metrics.json", "pilot.json", "ablations/text_zeroed.json"):
         data = files[f"reports/eval/generated/{name}"]["data"]
-        # What `dvc metrics show` prints: the numbers (the intervals and nulls it leaves out).
-        numbers = sum(isinstance(v, int | float) for entry in data.values() for v in entry.values())
-        assert numbers <= 60, (name, numbers)
+        assert shown_numbers(data) <= 60, name
 
 
 def test_the_report_renders_with_every_picture_it_links(project):

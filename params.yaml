@@ -37,7 +37,7 @@ encoders:
   downsample: 4          # the CNN area-pools the 200x300 frame to 50x75 first
   epochs: 600            # the paper's (an upper bound: early stopping)
   batch_size: 64         # the paper's
-  learning_rate: 1.0e-4  # the paper's (Adam)
+  learning_rate: 3.0e-4  # Adam; the paper's 1e-4 leaves some seeds under 0.97 pair accuracy (README)
   margin: 0.0            # CosineEmbeddingLoss margin
   patience: 50           # epochs without a better validation loss before stopping
 
@@ -45,8 +45,11 @@ encoders:
 algo: sac                # sac, ppo or ddpg: `dvc exp run -S algo=ppo`
 
 curricula:               # the paper's two experiments, and a route drawn afresh every episode (README,
-  telugu: {languages: [te]}              # "The generated curriculum"): never a route of an evaluation suite
-  multi: {languages: [en, te, ta, ml]}
+                         # "The generated curriculum"): never a route of an evaluation suite
+  # away_start: share of training episodes that start in another region of the top or middle row,
+  # a waypoint of the path the first target (the paper's paths kept; README, "Starting away")
+  telugu: {languages: [te], away_start: 0.5}
+  multi: {languages: [en, te, ta, ml], away_start: 0.5}
   generated: {languages: [en, te, ta, ml], generate: {min_waypoints: 3, max_waypoints: 8}}
 
 training:

@@ -128,9 +128,11 @@ def monitored_env(
     shaping: Shaping | None = None,
     generator: RouteGenerator | None = None,
     part_way: float = 0.0,
+    away_start: float = 0.0,
 ) -> gym.Env:
     """The rendering env on the training paths in ``languages`` (or on the ``generator``'s routes),
-    with SB3's episode Monitor; ``part_way`` of its episodes start part way along their path.
+    with SB3's episode Monitor; ``part_way`` of its episodes start part way along their path,
+    ``away_start`` of them away from it (``pipeline.env``).
 
     With an active ``shaping`` the agent is trained on the shaped reward (``pipeline.shaping``,
     discounted by the training algorithm's ``gamma``); the Monitor, inside the shaping, still
@@ -142,6 +144,7 @@ def monitored_env(
         render_mode="rgb_array",
         generator=generator,
         part_way=part_way,
+        away_start=away_start,
     )
     env = Monitor(env, info_keywords=("is_success",))
     if shaping is not None and shaping.active:
@@ -194,11 +197,12 @@ def make_training_env(
     shaping: Shaping | None = None,
     generator: RouteGenerator | None = None,
     part_way: float = 0.0,
+    away_start: float = 0.0,
 ) -> GuidanceVecEnv:
     """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
 
     def make() -> gym.Env:
-        env = monitored_env(languages, shaping, generator, part_way)
+        env = monitored_env(languages, shaping, generator, part_way, away_start)
         return EpisodeRecorder(FrameObservation(env, guidance.phrase_index))
 
     venv = DummyVecEnv([make] * n_envs)

@@ -9,13 +9,15 @@ from gymnasium.envs.box2d.lunar_lander import FPS, LunarLander
 from gymnasium.utils import EzPickle
 
 from pipeline.lexicon import Instruction, Lexicon, default_lexicon
-from pipeline.regions import LANDED_Y, REGION_H, WORLD_H, WORLD_W, region_center
+from pipeline.regions import LANDED_Y, REGION_H, REGIONS, WORLD_H, WORLD_W, region_center
 from pipeline.render import FrameRenderer
 from pipeline.reward import LanderState, PaperReward
 from pipeline.routes import RouteGenerator
 from pipeline.suites import PAPER_LANGUAGES, training_paths
 
 TOP_MARGIN = REGION_H / 2  # the lander may rise this far above the screen before it counts as out
+# Where a start away from the path may place the lander: the bottom row's centers can lie under the terrain.
+AWAY_REGIONS = tuple(r for r in REGIONS if not r.startswith("bottom"))
 PARTICLE_AGEING = 0.15  # life an engine particle loses per step (Gymnasium ages them in render())
 
 PathSpec = str | Instruction | Sequence[str]
@@ -51,6 +53,16 @@ class GuidedLunarLander(LunarLander):
     waypoints up to ``k`` count as reached, so that waypoint ``k + 1`` is the first target. With
     ``part_way`` > 0, that share of the resets without a ``start`` start at a waypoint drawn
     uniformly from those a path has between its first and its last (none for a path of two).
+
+    ## Starting away from the path (training only)
+    ``reset(options={"start": k, "origin": region})`` places the lander at the center of ``region``
+    instead, a region of the top or middle row other than waypoint ``k``'s, and makes waypoint ``k``
+    the first target (0 <= k <= last): the waypoints before it count as reached, and ``region``
+    stands for the last reached waypoint's until the target is reached. With ``away_start`` > 0,
+    that share of the resets without a ``start`` draw ``k`` uniformly from the path's waypoints and
+    ``region`` uniformly from the allowed ones, so that every leg from those rows to a waypoint of
+    the training paths is flown, upward legs and ``top center`` as a target included. Drawn after
+    ``part_way`` (an episode started part way does not also start away).
 
     ## Action space
     ``Box(-1, 1, (2,), float32)``, LunarLander's continuous throttles: main engine (off below 0,
@@ -106,7 +118,7 @@ class GuidedLunarLander(LunarLander):
 
     ## Arguments
     ``gym.make("GuidedLunarLander-v0", paths=None, languages=None, render_mode=None, generator=None,
-    part_way=0.0)``.
+    part_way=0.0, away_start=0.0)``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
@@ -119,6 +131,7 @@ class GuidedLunarLander(LunarLander):
         lexicon: Lexicon | None = None,
         generator: RouteGenerator | None = None,
         part_way: float = 0.0,
+        away_start: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -133,11 +146,14 @@ class GuidedLunarLander(LunarLander):
             lexicon=lexicon,
             generator=generator,
             part_way=part_way,
+            away_start=away_start,
         )
-        if not 0.0 <= part_way <= 1.0:
-            raise ValueError(f"part_way is a share of episodes, in [0, 1], not {part_way}")
+        for name, share in (("part_way", part_way), ("away_start", away_start)):
+            if not 0.0 <= share <= 1.0:
+                raise ValueError(f"{name} is a share of episodes, in [0, 1], not {share}")
         self.generator = generator
         self.part_way = part_way
+        self.away_start = away_start
         self.lexicon = lexicon or default_lexicon()
         self.languages = self.lexicon.check_languages(languages or PAPER_LANGUAGES)
         if paths is None:
@@ -171,11 +187,15 @@ class GuidedLunarLander(LunarLander):
         options = options or {}
         instruction = options.get("instruction")
         chosen = self._as_paths(instruction)[0] if instruction is not None else None
-        start = options.get("start")
+        start, origin = options.get("start"), options.get("origin")
         if start is not None and (isinstance(start, bool) or not isinstance(start, int | np.integer)):
             raise TypeError(f"options['start'] is a waypoint index (int), not {type(start).__name__}")
-        if chosen is not None and start is not None and not 0 <= start < len(chosen) - 1:
-            raise ValueError(f"start {start} is not a waypoint before the last of {chosen.instruction!r}")
+        if origin is not None and start is None:
+            raise ValueError("options['origin'] needs options['start']: the waypoint that is the first target")
+        if origin is not None and origin not in AWAY_REGIONS:
+            raise ValueError(f"origin {origin!r} is not a region to start away in: {', '.join(AWAY_REGIONS)}")
+        if chosen is not None and start is not None:
+            self._check_start(chosen, start, origin)
         self._episode_started = False  # LunarLander.reset takes one physics step of its own
         observation, _ = super().reset(seed=seed)
         if chosen is not None:
@@ -188,17 +208,32 @@ class GuidedLunarLander(LunarLander):
             self.path = self.paths[int(self.np_random.integers(len(self.paths)))]
         if start is None:
             start = 0
-            # Drawn only when asked for, so that part_way = 0 leaves the env's random stream as it was.
+            # Drawn only when asked for, so that shares of 0 leave the env's random stream as it was.
             if self.part_way > 0 and len(self.path) > 2 and self.np_random.random() < self.part_way:
                 start = int(self.np_random.integers(1, len(self.path) - 1))
-        elif not 0 <= start < len(self.path) - 1:
-            raise ValueError(f"start {start} is not a waypoint before the last of {self.path.instruction!r}")
-        if start > 0:
+            elif self.away_start > 0 and self.np_random.random() < self.away_start:
+                start = int(self.np_random.integers(len(self.path)))
+                allowed = [r for r in AWAY_REGIONS if r != self.path.waypoints[start].region]
+                origin = allowed[int(self.np_random.integers(len(allowed)))]
+        else:
+            self._check_start(self.path, start, origin)
+        if origin is not None:
+            observation = self._place_lander(*region_center(origin))
+        elif start > 0:
             observation = self._place_lander(*region_center(self.path.waypoints[start].region))
         state = self.lander_state(observation)
-        self.reward_fn.reset(self.path, state, start)
+        self.reward_fn.reset(self.path, state, start, origin)
         self._episode_started = True
         return observation, self._info(state, {}, success=False)
+
+    @staticmethod
+    def _check_start(path: Instruction, start: int, origin: str | None) -> None:
+        if origin is None and not 0 <= start < len(path) - 1:
+            raise ValueError(f"start {start} is not a waypoint before the last of {path.instruction!r}")
+        if origin is not None and not 0 <= start < len(path):
+            raise ValueError(f"start {start} is not a waypoint of {path.instruction!r}")
+        if origin is not None and origin == path.waypoints[start].region:
+            raise ValueError(f"origin {origin!r} is the region of waypoint {start}, the first target: give another")
 
     def step(self, action):
         observation, _, _, _, _ = super().step(action)

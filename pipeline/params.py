@@ -43,7 +43,7 @@ _read_keys: set[str] | None = None  # the keys read so far, while recording
 class _Recorded:
     """A params section that, while recording, notes each of its fields read, by its params key."""
 
-    _DERIVED = frozenset({"algos", "generated"})  # containers of sections that carry their own keys
+    _DERIVED = frozenset({"algos", "generated", "away_starts"})  # containers of sections that carry their own keys
 
     def __getattribute__(self, name: str) -> Any:
         value = object.__getattribute__(self, name)
@@ -162,6 +162,7 @@ class EncodersParams(_Recorded):
 
 
 ALGOS = ("sac", "ppo", "ddpg")
+CURRICULUM_KEYS = ("languages", "generate", "away_start")
 SHAPING_FORMS = ("discounted", "undiscounted")  # pipeline.shaping
 BACKENDS = ("sb3", "sbx")  # Stable-Baselines3 (PyTorch) and SBX (JAX): pipeline.agents
 
@@ -256,6 +257,10 @@ class Params(_Recorded):
     """Curriculum name -> the languages its training paths are written in."""
     generated: dict[str, GenerateParams]
     """Curriculum name -> its route generator, for the curricula that draw their training routes."""
+    away_starts: dict[str, float]
+    """Curriculum name -> ``curricula.<name>.away_start``: the share of its training episodes that
+    start away from the path, in a region of the top or middle row, with a waypoint of the path as
+    the first target (``pipeline.env``); curricula without the key: 0."""
     algos: dict[str, AlgoParams]
     training: TrainingParams
     evaluate: EvaluateParams
@@ -379,10 +384,12 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     curricula_section = document.get("curricula")
     if not isinstance(curricula_section, Mapping) or not curricula_section:
         raise ParamsError(f"{PARAMS_FILE}: 'curricula' must map curriculum names to {{languages: [...]}}")
-    curricula, generated = {}, {}
+    curricula, generated, away_starts = {}, {}, {}
     for name in curricula_section:
-        entry = _Section(curricula_section, str(name), ("languages", "generate"))
+        entry = _Section({f"curricula.{name}": curricula_section[name]}, f"curricula.{name}", CURRICULUM_KEYS)
         languages_of = entry.strings("languages")
+        if "away_start" in entry.values:
+            away_starts[str(name)] = entry.number("away_start", 0.0, 1.0)
         if "generate" in entry.values:
             key = f"curricula.{name}.generate"
             generate = _Section({key: entry.get("generate")}, key, GenerateParams).read(GenerateParams)
@@ -424,6 +431,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         algo=algo,
         curricula=curricula,
         generated=generated,
+        away_starts=away_starts,
         algos=algos,
         training=training,
         evaluate=evaluate.read(EvaluateParams, suites=suites, holdout=holdout.read(HoldoutParams)),

@@ -55,13 +55,22 @@ class PathProgress:
 
     ``start``: the waypoint the episode starts at (training may start part way along a path, in
     that waypoint's region); it and those before it count as reached.
+
+    ``origin``: the region the lander starts in when it starts away from the path (training only);
+    then ``start`` is its first target, the waypoints before it count as reached, and ``origin``
+    stands for the last reached waypoint's region until the target is reached.
     """
 
-    def __init__(self, path: Instruction, start: int = 0) -> None:
-        if not 0 <= start < len(path) - 1:
+    def __init__(self, path: Instruction, start: int = 0, origin: str | None = None) -> None:
+        if origin is None and not 0 <= start < len(path) - 1:
             raise ValueError(f"start must be a waypoint before the last, in [0, {len(path) - 2}], not {start}")
+        if origin is not None and not 0 <= start < len(path):
+            raise ValueError(f"the first target must be a waypoint of the path, in [0, {len(path) - 1}], not {start}")
+        if origin is not None and origin == path.waypoints[start].region:
+            raise ValueError(f"origin {origin!r} is the first target's region: start there with origin=None")
         self.path = path
-        self.reached = start + 1
+        self.reached = start + 1 if origin is None else start
+        self._origin = origin
         self._waypoints = path.waypoints
         self._final = len(path) - 1
         # Reference points: each region's center, but the pad for the final waypoint.
@@ -87,8 +96,9 @@ class PathProgress:
         return self._waypoints[min(self.reached, self._final)]
 
     @property
-    def last_reached(self) -> Waypoint:
-        return self._waypoints[self.reached - 1]
+    def last_region(self) -> str:
+        """The last reached waypoint's region, or the origin of a start away from the path."""
+        return self._origin if self._origin is not None else self._waypoints[self.reached - 1].region
 
     @property
     def completion(self) -> float:
@@ -113,6 +123,7 @@ class PathProgress:
         """Mark the target reached if ``region`` is its region; return whether it was."""
         if self.reached <= self._final and region == self._waypoints[self.reached].region:
             self.reached += 1
+            self._origin = None  # from here on the path's own waypoints
             return True
         return False
 
@@ -162,8 +173,8 @@ class PaperReward:
     early_landing_paid: bool = False
     landed_steps: int = 0
 
-    def reset(self, path: Instruction, state: LanderState, start: int = 0) -> None:
-        self.progress = PathProgress(path, start)
+    def reset(self, path: Instruction, state: LanderState, start: int = 0, origin: str | None = None) -> None:
+        self.progress = PathProgress(path, start, origin)
         self.previous = state
         self.early_landing_paid = False
         self.landed_steps = 0
@@ -178,7 +189,7 @@ class PaperReward:
         closer = math.hypot(state.x - tx, state.y - ty) < math.hypot(previous.x - tx, previous.y - ty) - MIN_PROGRESS
         region = state.region
         reached = progress.update(region)
-        if not (closer and (region == progress.last_reached.region or region == progress.target.region)):
+        if not (closer and (region == progress.last_region or region == progress.target.region)):
             terms.progress = NO_PROGRESS_PENALTY
 
         tilt = abs(math.remainder(state.angle, math.tau))

@@ -41,6 +41,12 @@ def pilot_warmup_note(records: dict[str, dict]) -> str:
     return f", the scripted pilot flying the first {warmup['steps']:,} env steps (noise {warmup['noise']:g})"
 
 
+def away_start_note(records: dict[str, dict]) -> str:
+    """Which curricula started training episodes away from their path (``curricula.<c>.away_start``)."""
+    shares = [f"{c} {r['away_start']:.0%}" for c, r in records.items() if r.get("away_start")]
+    return f", training episodes started away from the path: {', '.join(shares)}" if shares else ""
+
+
 def read_json(file: Path, made_by: str) -> dict:
     if not file.exists():
         raise FileNotFoundError(
@@ -257,6 +263,7 @@ def main() -> None:
             f"{params.training.landing_shaping:g} (landing)"
             + (f", {params.training.touchdown_shaping:g} (touchdown)" if params.training.touchdown_shaping else "")
             + pilot_warmup_note(records)
+            + away_start_note(records)
             + f", {params.evaluate.episodes} evaluation episodes "
             f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
             "",

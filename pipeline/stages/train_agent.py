@@ -94,7 +94,10 @@ def main(argv: list[str] | None = None) -> None:
     shaping = Shaping(
         training.shaping, training.landing_shaping, training.touchdown_shaping, gamma, training.shaping_form
     )
-    env = make_training_env(languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way)
+    away_start = params.away_starts.get(curriculum, 0.0)
+    env = make_training_env(
+        languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way, away_start
+    )
     warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
     if training.pilot_steps and warmup is None:
         print(f"train_agent: training.pilot_steps is not used by {params.algo} (on-policy)")
@@ -110,6 +113,7 @@ def main(argv: list[str] | None = None) -> None:
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,
+        **({"away_start": away_start} if away_start else {}),
         **({"pilot_warmup": asdict(warmup)} if warmup else {}),
         "generated": asdict(params.generated[curriculum]) if generator else None,
         "settings": json.loads(json.dumps(asdict(settings))),

@@ -301,3 +301,18 @@ def test_checkpoints_go_outside_the_workspace_when_asked_one_folder_per_run(monk
     seed0, seed1 = (checkpoint_folder(default, "telugu", {"seed": seed}) for seed in (0, 1))
     assert seed0.parent == seed1.parent == tmp_path / "shared" and seed0 != seed1
     assert seed0.name.startswith("telugu-") and seed0 == checkpoint_folder(default, "telugu", {"seed": 0})
+
+
+@pytest.mark.parametrize("name", ["sac", "ppo"])
+def test_training_leaves_no_sb3_folder_in_the_temp_directory(name, params, guidance, tmp_path, monkeypatch):
+    import tempfile
+
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))  # SB3's default logger would write SB3-<date> here
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    settings = quick(params.algos[name], **({"n_steps": 32} if name == "ppo" else {}))
+    model = make_model(name, settings, make_training_env(["te"], settings.n_envs, guidance, 0), seed=0)
+    model.learn(64)
+    # torch itself makes its compiler's cache folder (torchinductor_<user>) when an optimizer is built.
+    assert [path.name for path in temp.iterdir() if path.name.startswith("SB3-")] == []

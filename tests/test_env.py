@@ -201,3 +201,43 @@ def test_an_instruction_of_the_wrong_type_is_a_type_error_naming_it(instruction)
     env = gym.make("GuidedLunarLander-v0")
     with pytest.raises(TypeError, match=type(instruction).__name__):
         env.reset(seed=0, options={"instruction": instruction})
+
+
+def test_an_episode_can_start_away_from_its_path():
+    env = gym.make("GuidedLunarLander-v0")
+    path = "top center, top left, middle left, middle center, bottom center"
+    _, info = env.reset(seed=0, options={"instruction": path, "start": 0, "origin": "middle right"})
+    assert info["waypoints_reached"] == 0 and info["target_region"] == "top center"
+    assert info["region"] == "middle right"
+    assert tuple(env.unwrapped.lander.position) == pytest.approx(region_center("middle right"), abs=0.3)
+    _, info = env.reset(seed=0, options={"instruction": path, "start": 4, "origin": "top right"})
+    assert info["waypoints_reached"] == 4 and info["target_region"] == "bottom center"  # only the landing left
+    with pytest.raises(ValueError, match="region of waypoint 1"):
+        env.reset(seed=0, options={"instruction": path, "start": 1, "origin": "top left"})
+    with pytest.raises(ValueError, match="region to start away in: top left"):
+        env.reset(seed=0, options={"instruction": path, "start": 1, "origin": "bottom left"})
+    with pytest.raises(ValueError, match="needs options\\['start'\\]"):
+        env.reset(seed=0, options={"instruction": path, "origin": "top left"})
+    with pytest.raises(ValueError, match="not a waypoint of"):
+        env.reset(seed=0, options={"instruction": path, "start": 5, "origin": "top left"})
+
+
+def test_away_start_starts_that_share_of_episodes_off_the_path_with_every_kind_of_first_target():
+    env = gym.make("GuidedLunarLander-v0", languages=["te"], away_start=1.0)
+    firsts, origins = set(), set()
+    for seed in range(60):
+        _, info = env.reset(seed=seed)
+        assert info["region"] != info["target_region"] and not info["region"].startswith("bottom")
+        firsts.add(info["target_region"])
+        origins.add(info["region"])
+    assert "top center" in firsts and "bottom center" in firsts  # the start region and the pad are targets
+    assert origins == {"top left", "top center", "top right", "middle left", "middle center", "middle right"}
+    half = gym.make("GuidedLunarLander-v0", languages=["te"], away_start=0.5)
+    away = sum(half.reset(seed=s)[1]["region"] != "top center" for s in range(200))
+    assert 70 < away < 130
+    zero = gym.make("GuidedLunarLander-v0", languages=["te"], away_start=0.0)
+    plain = gym.make("GuidedLunarLander-v0", languages=["te"])
+    for seed in range(5):  # a share of 0 leaves the random stream as it was
+        np.testing.assert_array_equal(zero.reset(seed=seed)[0], plain.reset(seed=seed)[0])
+    with pytest.raises(ValueError, match="away_start"):
+        gym.make("GuidedLunarLander-v0", away_start=-0.1)

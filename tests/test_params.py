@@ -41,6 +41,14 @@ def test_the_default_params_are_valid():
         ({"training": {"part_way": 1.5}}, r"'training.part_way' must be a number in \[0.0, 1.0\], not 1.5"),
         ({"encoders": {"margin": 2}}, r"'encoders.margin' must be a number in \[-1.0, 1.0\]"),
         (
+            {"curricula": {"telugu": {"languages": ["te"], "away_start": 2}}},
+            r"'curricula.telugu.away_start' must be a number in \[0.0, 1.0\], not 2",
+        ),
+        (
+            {"curricula": {"telugu": {"languages": ["te"], "away": 0.5}}},
+            r"unknown key\(s\) \['away'\] in 'curricula.telugu'; allowed: languages, generate, away_start",
+        ),
+        (
             {"curricula": {"telugu": {"languages": ["te"], "generate": {"min_waypoints": 6, "max_waypoints": 4}}}},
             "'curricula.telugu.generate.max_waypoints' must be at least min_waypoints",
         ),

@@ -64,3 +64,17 @@ def test_the_pilot_warm_up_lands_where_random_actions_never_do():
     pilot = ScriptedPilot(noise=0.3, seed=0)
     episodes, landings = warm_up_landings(lambda env: pilot.act(env.unwrapped))
     assert episodes >= 10 and landings == episodes
+
+
+def test_the_pilot_flies_starts_away_from_the_path():
+    """The warm-up's pilot must fly the away starts too (upward legs, top center as a target)."""
+    env = gym.make("GuidedLunarLander-v0", languages=["te"], away_start=1.0)
+    pilot = ScriptedPilot(noise=0.3, seed=0)
+    successes = 0
+    for seed in range(30):
+        env.reset(seed=seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, info = env.step(pilot.act(env.unwrapped))
+        successes += info["is_success"]
+    assert successes >= 27

@@ -169,3 +169,26 @@ def test_resting_off_the_pad_ends_without_success():
     reward = make_reward()
     outcome = reward.step(at(3.0, 5.0, legs_contact=BOTH, asleep=True))
     assert outcome.terminated and not outcome.success and outcome.terms.legs == 0
+
+
+def test_a_start_away_from_the_path_makes_its_waypoint_the_first_target():
+    # The lander starts in middle left; the path's first waypoint, top center, is the first target.
+    progress = PathProgress(PATH, start=0, origin="middle left")
+    assert (progress.reached, progress.target.region, progress.last_region) == (0, "top center", "middle left")
+    assert not progress.ready_to_land
+    assert progress.update("top center")
+    assert (progress.target.region, progress.last_region) == ("top right", "top center")  # the path's own now
+    later = PathProgress(PATH, start=3, origin="top left")  # straight to the pad from top left
+    assert later.ready_to_land and later.target_point() == (PAD_X, LANDED_Y)
+    with pytest.raises(ValueError, match="first target's region"):
+        PathProgress(PATH, start=1, origin="top right")
+    with pytest.raises(ValueError, match="first target must be a waypoint"):
+        PathProgress(PATH, start=4, origin="top left")
+
+
+def test_flying_up_from_an_away_start_towards_top_center_costs_nothing():
+    reward = PaperReward()
+    start = region_center("middle left")
+    reward.reset(PATH, LanderState(x=start[0], y=start[1], angle=0.0), start=0, origin="middle left")
+    assert reward.step(at(start[0] + 0.1, start[1] + 0.1)).terms.progress == 0.0  # up, in its origin
+    assert reward.step(at(start[0], start[1])).terms.progress == -1.0  # back down: away from top center

@@ -47,7 +47,7 @@ algo: sac                # sac, ppo or ddpg: `dvc exp run -S algo=ppo`
 curricula:               # the paper's two experiments, and a route drawn afresh every episode (README,
                          # "The generated curriculum"): never a route of an evaluation suite
   # away_start: share of training episodes that start in another region of the top or middle row,
-  # a waypoint of the path the first target (the paper's paths kept; README, "Starting away")
+  # a waypoint of the path the first target (the paper's paths kept; docs/design.md, "Starting away from the path")
   telugu: {languages: [te], away_start: 0.5}
   multi: {languages: [en, te, ta, ml], away_start: 0.5}
   generated: {languages: [en, te, ta, ml], generate: {min_waypoints: 3, max_waypoints: 8}}

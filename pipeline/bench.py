@@ -388,3 +388,67 @@ def bench_agents(
         f"sac guided / sb3 sac plain: {sac[f'{sac_backend} guided'] / base:.2f}",
     ]
     return "\n".join(lines)
+
+
+def bench_evaluate(
+    episodes: int = 32,
+    rounds: int = 3,
+    curriculum: str = "telugu",
+    encoders: str = "models/encoders",
+    agents: str = "models/agents",
+) -> str:
+    """The evaluate stage's flights, one episode at a time against ``EPISODES_AT_ONCE`` side by side.
+
+    The agent of ``<agents>/<curriculum>`` when it is there (else an untrained SAC model on
+    the same observations) flies the first ``episodes`` episodes of its seen suite, as the stage
+    flies them; env steps/s, median of interleaved rounds.
+    """
+    from pathlib import Path
+
+    from pipeline.agents import load_agent, make_model, make_training_env, monitored_env
+    from pipeline.evaluation import AgentPolicy, curriculum_suites, fly_suites
+    from pipeline.guidance import Guidance
+    from pipeline.machine import use_torch_threads
+    from pipeline.params import load_params
+    from pipeline.stages.evaluate import EPISODES_AT_ONCE
+
+    use_torch_threads()
+    params = load_params()
+    languages = params.curricula[curriculum]
+    agent = Path(agents) / curriculum
+    if (agent / "agent.json").exists():
+        model, _, guidance = load_agent(agent, encoders)
+        which = f"the trained agent of {agent}"
+    else:
+        guidance = Guidance(_encoder_dir(encoders))
+        model = make_model("sac", params.algos["sac"], make_training_env(languages, 1, guidance, 0), 0)
+        which = "an untrained SAC model (no trained agent here)"
+    policy = AgentPolicy(model, guidance)
+    seen = curriculum_suites(languages, [])["seen"]
+    per_path = -(-episodes // len(seen))
+
+    def flyer(at_once: int) -> Callable[[int], float]:
+        envs = [monitored_env(languages) for _ in range(at_once)]
+
+        def run(_n: int) -> float:
+            start = time.perf_counter()
+            records = fly_suites(envs, policy, {"seen": seen}, per_path, seed=0)
+            return sum(r.result.steps for r in records) / (time.perf_counter() - start)
+
+        return run
+
+    rates = measure({"1 at a time": flyer(1), f"{EPISODES_AT_ONCE} at once": flyer(EPISODES_AT_ONCE)}, 0, rounds)
+    one, many = rates.values()
+    return "\n".join(
+        [
+            f"Machine: {machine_description()}; {which} flies {per_path * len(seen)} episodes of the {curriculum} "
+            f"seen suite per round, {rounds} interleaved rounds, median; one torch (and JAX) thread.",
+            "",
+            "| episodes flown | env steps/s | ratio |",
+            "|---|---:|---:|",
+            f"| 1 at a time | {one:,.0f} | 1.00 |",
+            f"| {EPISODES_AT_ONCE} at once (batched frames and actions) | {many:,.0f} | {many / one:.2f} |",
+            "",
+            f"evaluate {EPISODES_AT_ONCE} at once / 1 at a time: {many / one:.2f}",
+        ]
+    )

@@ -10,12 +10,14 @@ from pipeline.lexicon import InstructionError
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from pipeline.bench import bench_agents, bench_encoders, bench_env
+    from pipeline.bench import bench_agents, bench_encoders, bench_env, bench_evaluate
 
     if args.what == "env":
         print(bench_env(steps=args.steps, rounds=args.rounds, seed=args.seed))
     elif args.what == "encoders":
         print(bench_encoders(seed=args.seed))
+    elif args.what == "evaluate":
+        print(bench_evaluate(rounds=args.rounds))
     else:
         print(bench_agents(steps=args.steps, rounds=args.rounds))
     return 0
@@ -160,9 +162,10 @@ def main(argv: list[str] | None = None) -> int:
     bench = commands.add_parser("bench", help="measure steps/s side by side (see pipeline/bench.py)")
     bench.add_argument(
         "what",
-        choices=["env", "encoders", "agents"],
+        choices=["env", "encoders", "agents", "evaluate"],
         help="env: plain vs guided env, frames vs Gymnasium's render; encoders: CNN and GRU latency; "
-        "agents: guided observations and SAC training vs the plain lander",
+        "agents: guided observations and SAC training vs the plain lander; evaluate: the evaluate "
+        "stage's flights one at a time vs batched",
     )
     bench.add_argument("--steps", type=_positive, default=3000, help="steps per round (default 3000)")
     bench.add_argument("--rounds", type=_positive, default=5, help="interleaved rounds (default 5)")

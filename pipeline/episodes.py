@@ -47,33 +47,62 @@ def run_episode(
 
     ``on_step(info)`` is called after the reset and after every step (for frames, live output).
     """
-    options = {"instruction": instruction} if instruction is not None else None
-    observation, info = env.reset(seed=seed, options=options)
-    if on_step is not None:
-        on_step(info)
-    lander = env.unwrapped
-    total, steps, landed = 0.0, 0, False
-    trajectory = []
-    while True:
-        observation, reward, terminated, truncated, info = env.step(policy(observation))
-        total += float(reward)
-        steps += 1
-        landed = landed or all(lander.legs_on_pad())
-        if record_trajectory:
-            trajectory.append((float(lander.lander.position[0]), float(lander.lander.position[1])))
+    run = EpisodeRun(env, seed, instruction, record_trajectory, on_step)
+    while not run.done:
+        run.step(policy(run.observation))
+    return run.result()
+
+
+class EpisodeRun:
+    """One episode under way, stepped from outside: what lets a policy act for many at once
+    (``pipeline.evaluation.fly_suites``). Created, it resets ``env``; the arguments are
+    :func:`run_episode`'s."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        seed: int | None = None,
+        instruction: str | Instruction | None = None,
+        record_trajectory: bool = False,
+        on_step: Callable[[dict], None] | None = None,
+    ) -> None:
+        self.env, self.seed, self.record_trajectory, self.on_step = env, seed, record_trajectory, on_step
+        options = {"instruction": instruction} if instruction is not None else None
+        self.observation, self.info = env.reset(seed=seed, options=options)
         if on_step is not None:
-            on_step(info)
-        if terminated or truncated:
-            break
-    return EpisodeResult(
-        path=info["path"],
-        seed=seed,
-        reward=total,
-        steps=steps,
-        success=bool(info["is_success"]),
-        waypoints_reached=info["waypoints_reached"],
-        path_length=info["path_length"],
-        landed=landed,
-        crashed=info["reward_terms"]["crash"] < 0,
-        trajectory=trajectory,
-    )
+            on_step(self.info)
+        self.reward, self.steps, self.landed, self.done = 0.0, 0, False, False
+        self.trajectory: list[tuple[float, float]] = []
+
+    def step(self, action: np.ndarray) -> None:
+        """Take ``action``; ``done`` tells whether the episode ended."""
+        if self.done:
+            raise RuntimeError("the episode has ended")
+        lander = self.env.unwrapped
+        self.observation, reward, terminated, truncated, self.info = self.env.step(action)
+        self.reward += float(reward)
+        self.steps += 1
+        self.landed = self.landed or all(lander.legs_on_pad())
+        if self.record_trajectory:
+            self.trajectory.append((float(lander.lander.position[0]), float(lander.lander.position[1])))
+        if self.on_step is not None:
+            self.on_step(self.info)
+        self.done = bool(terminated or truncated)
+
+    def result(self) -> EpisodeResult:
+        """How the episode went (once ``done``)."""
+        if not self.done:
+            raise RuntimeError("the episode is still under way")
+        info = self.info
+        return EpisodeResult(
+            path=info["path"],
+            seed=self.seed,
+            reward=self.reward,
+            steps=self.steps,
+            success=bool(info["is_success"]),
+            waypoints_reached=info["waypoints_reached"],
+            path_length=info["path_length"],
+            landed=self.landed,
+            crashed=info["reward_terms"]["crash"] < 0,
+            trajectory=self.trajectory,
+        )

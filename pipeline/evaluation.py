@@ -8,7 +8,7 @@ agent, on the same episodes (same paths, same seeds, so the same terrains):
 
 * the scripted pilot (``pilot``), the oracle row;
 * three *ablations* of the agent, the same trained model with part of its observation taken away
-  (:class:`Ablation`): ``text_zeroed`` (the target's text embedding set to 0), ``text_shuffled``
+  (:class:`AgentPolicy`): ``text_zeroed`` (the target's text embedding set to 0), ``text_shuffled``
   (the embedding of another region's phrase, in the same language, by the fixed derangement
   :data:`SHUFFLED_REGION`), ``frame_zeroed`` (the frame's embedding set to 0). An agent that reads
   the instruction must fail once its text is gone or wrong.
@@ -46,7 +46,7 @@ import pyarrow as pa
 from scipy.stats import binomtest
 from tqdm import tqdm
 
-from pipeline.episodes import EpisodeResult, Policy, run_episode
+from pipeline.episodes import EpisodeResult, EpisodeRun
 from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.params import MAX_EPISODES_PER_PATH, GenerateParams
 from pipeline.regions import COLUMNS, REGIONS, grid_position
@@ -73,6 +73,8 @@ CONDITIONS = (AGENT, *ABLATIONS, PILOT)
 # no region keeps its own text; bottom center, the pad, reads "top right").
 SHUFFLED_REGION = {region: REGIONS[(i + 4) % len(REGIONS)] for i, region in enumerate(REGIONS)}
 SLIP_STEPS = 40  # 0.8 s: off-path steps outside the leg's box that a faithful flight may string together
+# The actions, one row each, of several episodes under way (their envs and current observations).
+BatchPolicy = Callable[[Sequence[EpisodeRun]], np.ndarray]
 
 EPISODES_SCHEMA = pa.schema(
     [
@@ -235,36 +237,61 @@ class EpisodeRecord:
 
 
 def fly_suites(
-    env: gym.Env,
-    policy_for: Callable[[gym.Env], Policy],
+    envs: Sequence[gym.Env],
+    policy: BatchPolicy,
     suites: dict[str, list[SuitePath]],
     episodes: int,
     seed: int,
     condition: str = AGENT,
 ) -> list[EpisodeRecord]:
-    """Fly every path of ``suites`` ``episodes`` times; ``policy_for(env)`` gives each episode's policy."""
+    """Fly every path of ``suites`` ``episodes`` times, as many episodes at once as there are
+    ``envs``: ``policy`` acts for all of them in one call (one batch through the encoders and the
+    agent's network, the evaluation's main cost). The records come in suite, path and episode order;
+    which env flies which episode, and so the batches, follow from that order alone."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; valid: {', '.join(CONDITIONS)}")
-    total = episodes * sum(map(len, suites.values()))
-    records = []
-    with tqdm(total=total, desc=f"evaluate {condition}", unit="ep") as bar:
-        for name, entries in suites.items():
-            for number, entry in enumerate(entries, start=1):
-                for episode in range(episodes):
-                    keeping = PathKeeping(entry.path.regions)
-                    result = run_episode(
-                        env,
-                        policy_for(env),
-                        seed=episode_seed(seed, number, episode),
-                        instruction=entry.path,
-                        record_trajectory=True,
-                        on_step=keeping,
+    if not envs:
+        raise ValueError("fly_suites needs at least one env")
+    queue = [
+        (name, number, entry, episode)
+        for name, entries in suites.items()
+        for number, entry in enumerate(entries, start=1)
+        for episode in range(episodes)
+    ]
+    records: list[EpisodeRecord | None] = [None] * len(queue)
+    flying: dict[int, tuple[int, EpisodeRun, PathKeeping]] = {}  # env index -> (queue index, run, keeping)
+    waiting = iter(enumerate(queue))
+    with tqdm(total=len(queue), desc=f"evaluate {condition}", unit="ep") as bar:
+        while True:
+            for slot in range(len(envs)):
+                if slot in flying:
+                    continue
+                job = next(waiting, None)
+                if job is None:
+                    break
+                index, (_, number, entry, episode) = job
+                keeping = PathKeeping(entry.path.regions)
+                run = EpisodeRun(
+                    envs[slot],
+                    seed=episode_seed(seed, number, episode),
+                    instruction=entry.path,
+                    record_trajectory=True,
+                    on_step=keeping,
+                )
+                flying[slot] = (index, run, keeping)
+            if not flying:
+                break
+            slots = sorted(flying)
+            actions = policy([flying[slot][1] for slot in slots])
+            for slot, action in zip(slots, actions, strict=True):
+                index, run, keeping = flying[slot]
+                run.step(action)
+                if run.done:
+                    name, number, _, episode = queue[index]
+                    records[index] = EpisodeRecord(
+                        name, number, condition, episode, run.result(), keeping.off_path_steps, keeping.longest_stray
                     )
-                    records.append(
-                        EpisodeRecord(
-                            name, number, condition, episode, result, keeping.off_path_steps, keeping.longest_stray
-                        )
-                    )
+                    del flying[slot]
                     bar.update()
     return records
 
@@ -342,44 +369,54 @@ def suite_metrics(episodes: pd.DataFrame, paper: dict[str, float | None] | None 
     return metrics
 
 
-class Ablation(gym.ObservationWrapper):
-    """Evaluation only: a guided env's observations with the text or the frame embedding taken away.
+class AgentPolicy:
+    """A trained model's deterministic actions for many episodes at once (a :data:`BatchPolicy`),
+    on guided observations, with part of them taken away for an ablation.
 
-    :param env: a :class:`~pipeline.guidance.GuidedObservation` env (28-dim observations).
-    :param name: one of :data:`ABLATIONS`.
-    :param guidance: the :class:`~pipeline.guidance.Guidance` of ``env`` (for ``text_shuffled``'s phrases).
+    Each env is a ``GuidedLunarLander`` made with ``render_mode="rgb_array"``, its observations the 8
+    sensors; the policy renders the frames and embeds them in one batch (what
+    :class:`~pipeline.guidance.GuidedObservation` does for one env).
+
+    :param model: an SB3 or SBX model trained on ``guidance``'s observations.
+    :param guidance: the :class:`~pipeline.guidance.Guidance` the model was trained with.
+    :param ablation: None (the agent), or one of :data:`ABLATIONS`.
     """
 
-    def __init__(self, env: gym.Env, name: str, guidance, lexicon: Lexicon | None = None) -> None:
+    def __init__(self, model, guidance, ablation: str | None = None, lexicon: Lexicon | None = None) -> None:
         from pipeline.guidance import SENSORS  # here: the summaries (``compare``) need no torch
 
-        if name not in ABLATIONS:
-            raise ValueError(f"unknown ablation {name!r}; valid: {', '.join(ABLATIONS)}")
-        super().__init__(env)
-        self.name, self.guidance, self.lexicon = name, guidance, lexicon or default_lexicon()
+        if ablation is not None and ablation not in ABLATIONS:
+            raise ValueError(f"unknown ablation {ablation!r}; valid: {', '.join(ABLATIONS)}")
+        self.model, self.guidance, self.ablation = model, guidance, ablation
+        self.lexicon = lexicon or default_lexicon()
         d = guidance.embedding_dim
         self.frame_part, self.text_part = slice(SENSORS, SENSORS + d), slice(SENSORS + d, SENSORS + 2 * d)
 
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        observation = np.array(observation, dtype=np.float32)
-        if self.name == "text_zeroed":
-            observation[self.text_part] = 0.0
-        elif self.name == "frame_zeroed":
-            observation[self.frame_part] = 0.0
-        else:
-            target = self.env.unwrapped.progress.target
-            phrase = self.lexicon.phrase(SHUFFLED_REGION[target.region], target.language)
-            observation[self.text_part] = self.guidance.text_embedding(phrase)
-        return observation
+    def _phrase(self, run: EpisodeRun) -> str:
+        target = run.env.unwrapped.progress.target
+        if self.ablation == "text_shuffled":
+            return self.lexicon.phrase(SHUFFLED_REGION[target.region], target.language)
+        return target.text
+
+    def observe(self, runs: Sequence[EpisodeRun]) -> np.ndarray:
+        """The guided observations ``(len(runs), 8 + 2d)`` the model sees, ablated."""
+        sensors = np.stack([run.observation for run in runs])
+        frames = np.stack([run.env.unwrapped.render() for run in runs])
+        texts = np.stack([self.guidance.text_embedding(self._phrase(run)) for run in runs])
+        observations = self.guidance.observe(sensors, frames, texts)
+        if self.ablation == "text_zeroed":
+            observations[:, self.text_part] = 0.0
+        elif self.ablation == "frame_zeroed":
+            observations[:, self.frame_part] = 0.0
+        return observations
+
+    def __call__(self, runs: Sequence[EpisodeRun]) -> np.ndarray:
+        return self.model.predict(self.observe(runs), deterministic=True)[0]
 
 
-def policy_of(model) -> Callable[[gym.Env], Policy]:
-    """An SB3 model's deterministic policy, for :func:`fly_suites`."""
-    return lambda _env: lambda observation: model.predict(observation, deterministic=True)[0]
-
-
-def pilot_policy(env: gym.Env) -> Policy:
-    """The scripted pilot (noise-free), for :func:`fly_suites`; it reads the env, not the observation."""
+def pilot_policy(runs: Sequence[EpisodeRun]) -> np.ndarray:
+    """The scripted pilot (noise-free), a :data:`BatchPolicy`; it reads the envs, not the observations."""
     from pipeline.pilot import ScriptedPilot
 
-    return ScriptedPilot().policy(env)
+    pilot = ScriptedPilot()
+    return np.stack([pilot.act(run.env.unwrapped) for run in runs])

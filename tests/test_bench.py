@@ -2,7 +2,7 @@
 
 import re
 
-from pipeline.bench import bench_agents
+from pipeline.bench import bench_agents, bench_evaluate
 
 
 def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
@@ -28,3 +28,12 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     costs = {name: float(rows[name].split("|")[2].replace(",", "")) for name in [*parts, "all"]}
     assert all(costs[part] >= 0 for part in parts) and costs["CNN forward"] > 0
     assert abs(sum(costs[part] for part in parts) - costs["all"]) <= len(parts)  # each row rounded
+
+
+def test_evaluate_benchmark_flies_both_ways_and_reports_the_ratio(tmp_path):
+    table = bench_evaluate(episodes=2, rounds=1, encoders=str(tmp_path / "encoders"), agents=str(tmp_path))
+    rows = {line.split("|")[1].strip(): line for line in table.splitlines() if line.startswith("| ")}
+    for name in ["1 at a time", "16 at once (batched frames and actions)"]:
+        assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
+    assert "an untrained SAC model" in table and "9 episodes of the telugu seen suite" in table
+    assert re.fullmatch(r"evaluate 16 at once / 1 at a time: \d+\.\d\d", table.splitlines()[-1])

@@ -6,14 +6,14 @@ import pandas as pd
 import pytest
 
 import pipeline  # noqa: F401
-from pipeline.agents import make_guided_env, make_model
-from pipeline.episodes import EpisodeResult
+from pipeline.agents import make_guided_env, make_model, monitored_env
+from pipeline.episodes import EpisodeResult, EpisodeRun
 from pipeline.evaluation import (
     ABLATIONS,
     HOLDOUT,
     SHUFFLED_REGION,
     SLIP_STEPS,
-    Ablation,
+    AgentPolicy,
     EpisodeRecord,
     PathKeeping,
     curriculum_suites,
@@ -24,7 +24,6 @@ from pipeline.evaluation import (
     leg_box,
     per_path,
     pilot_policy,
-    policy_of,
     suite_metrics,
     summarize,
     wilson_interval,
@@ -176,10 +175,13 @@ def test_trajectories_are_kept_every_second_step():
     assert table.trajectory_y.iloc[0].tolist() == [2.0, 3.0]
 
 
+def pilot_envs(count: int, **kwargs) -> list[gym.Env]:
+    return [gym.make("GuidedLunarLander-v0", **kwargs) for _ in range(count)]
+
+
 def test_the_pilot_flies_the_suites_it_is_given():
-    env = gym.make("GuidedLunarLander-v0")
     suites = {name: entries[:1] for name, entries in curriculum_suites(["te"], ["unseen_telugu"]).items()}
-    records = fly_suites(env, pilot_policy, suites, episodes=2, seed=0, condition="pilot")
+    records = fly_suites(pilot_envs(3), pilot_policy, suites, episodes=2, seed=0, condition="pilot")
     assert [(r.suite, r.path_number, r.episode) for r in records] == [
         (SEEN, 1, 0),
         (SEEN, 1, 1),
@@ -190,14 +192,27 @@ def test_the_pilot_flies_the_suites_it_is_given():
     assert records[0].result.seed == episode_seed(0, 1, 0)
 
 
+def test_flying_episodes_side_by_side_changes_no_flight():
+    # The pilot's actions depend on its own env alone: any number of envs must give the same records.
+    suites = {name: entries[:3] for name, entries in curriculum_suites(["te"], ["unseen_telugu"]).items()}
+    flown = [
+        episodes_table(fly_suites(pilot_envs(count), pilot_policy, suites, 2, seed=0, condition="pilot")).to_pylist()
+        for count in (1, 4)
+    ]
+    assert flown[0] == flown[1]
+    assert len(flown[0]) == 12 and len({(r["suite"], r["path_number"], r["episode"]) for r in flown[0]}) == 12
+    with pytest.raises(ValueError, match="at least one env"):
+        fly_suites([], pilot_policy, suites, 1, seed=0, condition="pilot")
+
+
 def test_agent_evaluation_is_deterministic_for_a_seed(default_params_document, guidance):
     settings = parse_params(default_params_document).algos["sac"]
-    env = make_guided_env(["te"], guidance)
-    model = make_model("sac", settings, env, seed=0)
+    model = make_model("sac", settings, make_guided_env(["te"], guidance), seed=0)
+    envs = [monitored_env(["te"]) for _ in range(2)]
     suites = {"unseen_telugu": suite("unseen_telugu")[:2]}
 
     def flown(seed):
-        records = fly_suites(env, policy_of(model), suites, episodes=1, seed=seed)
+        records = fly_suites(envs, AgentPolicy(model, guidance), suites, episodes=2, seed=seed)
         return episodes_table(records).to_pylist()
 
     assert flown(0) == flown(0)
@@ -271,14 +286,19 @@ class TourPilot(ScriptedPilot):
             self.instructed.progress = instructed
 
 
-def tour_policy(env):
-    pilot, unwrapped = TourPilot(env), env.unwrapped
-    return lambda _observation: pilot.act(unwrapped)
+def tour_policy():
+    """A batch policy of text-blind tours, a fresh :class:`TourPilot` for each episode."""
+    pilots: dict[EpisodeRun, TourPilot] = {}
+
+    def act(runs):
+        return np.stack([pilots.setdefault(run, TourPilot(run.env)).act(run.env.unwrapped) for run in runs])
+
+    return act
 
 
 def test_a_text_blind_tour_succeeds_on_the_seen_paths_but_is_not_faithful():
-    env = gym.make("GuidedLunarLander-v0", languages=["en"])
-    records = fly_suites(env, tour_policy, curriculum_suites(["en"], []), episodes=1, seed=0)
+    envs = pilot_envs(2, languages=["en"])
+    records = fly_suites(envs, tour_policy(), curriculum_suites(["en"], []), episodes=1, seed=0)
     assert sum(r.result.success for r in records) >= 8  # of the 9 seen paths: success cannot tell
     assert not any(r.faithful for r in records)
 
@@ -287,9 +307,9 @@ def test_a_text_blind_tour_succeeds_on_the_seen_paths_but_is_not_faithful():
     ("languages", "extra"), [(["te"], ["unseen_telugu"]), (["en", "te", "ta", "ml"], ["mixed", "unseen_multi"])]
 )
 def test_the_scripted_pilot_is_faithful_on_every_suite(languages, extra):
-    env = gym.make("GuidedLunarLander-v0")
     suites = curriculum_suites(languages, extra, holdout=(50, 2024))
-    table = episodes_table(fly_suites(env, pilot_policy, suites, episodes=2, seed=0, condition="pilot")).to_pandas()
+    records = fly_suites(pilot_envs(8), pilot_policy, suites, episodes=2, seed=0, condition="pilot")
+    table = episodes_table(records).to_pandas()
     for name, episodes in table.groupby("suite"):
         assert episodes.success.mean() >= 0.95, name
         assert episodes.faithful.mean() >= 0.95, name
@@ -315,22 +335,25 @@ def test_the_shuffled_text_is_a_derangement():
     assert all(region != shown for region, shown in SHUFFLED_REGION.items())
 
 
-def test_ablations_change_only_their_part_of_the_observation(guidance):
-    env = make_guided_env(["te"], guidance)
+def test_ablations_change_only_their_part_of_the_observation(default_params_document, guidance):
+    guided = make_guided_env(["te"], guidance)
+    model = make_model("sac", parse_params(default_params_document).algos["sac"], guided, seed=0)
     d = guidance.embedding_dim
     frame, text = slice(SENSORS, SENSORS + d), slice(SENSORS + d, SENSORS + 2 * d)
     lexicon = default_lexicon()
+    full, _ = guided.reset(seed=3)
+    runs = [EpisodeRun(monitored_env(["te"]), seed=3)]
+    assert np.array_equal(AgentPolicy(model, guidance).observe(runs)[0], full)  # GuidedObservation's, batched
     for name in ABLATIONS:
-        full, _ = env.reset(seed=3)
-        ablated, _ = Ablation(env, name, guidance).reset(seed=3)
+        ablated = AgentPolicy(model, guidance, name).observe(runs)[0]
         assert np.array_equal(ablated[:SENSORS], full[:SENSORS])
         kept, changed = (frame, text) if name.startswith("text") else (text, frame)
         assert np.array_equal(ablated[kept], full[kept])
-        target = env.unwrapped.progress.target
+        target = runs[0].env.unwrapped.progress.target
         if name == "text_shuffled":
             other = guidance.text_embedding(lexicon.phrase(SHUFFLED_REGION[target.region], target.language))
             assert np.allclose(ablated[changed], other) and not np.allclose(ablated[changed], full[changed])
         else:
             assert not ablated[changed].any()
     with pytest.raises(ValueError, match="text_zeroed"):
-        Ablation(env, "no_text", guidance)
+        AgentPolicy(model, guidance, "no_text")

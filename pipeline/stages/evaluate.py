@@ -27,7 +27,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 
-from pipeline.agents import agent_record, load_agent, make_guided_env
+from pipeline.agents import agent_record, load_agent, monitored_env
 from pipeline.datasets import write_table
 from pipeline.evaluation import (
     ABLATIONS,
@@ -36,13 +36,12 @@ from pipeline.evaluation import (
     EPISODES_SCHEMA,
     HOLDOUT,
     PILOT,
-    Ablation,
+    AgentPolicy,
     curriculum_suites,
     episodes_table,
     fly_suites,
     per_path,
     pilot_policy,
-    policy_of,
     suite_metrics,
 )
 from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
@@ -50,6 +49,10 @@ from pipeline.stages import outputs, run_stage
 from pipeline.suites import paper_average
 
 EPISODES_FILE = "episodes.parquet"
+# Episodes flown side by side, their frames and observations one batch through the encoders and
+# the agent (4x faster than one at a time here). Batching changes the last float bits of the
+# networks' outputs, and so, over hundreds of steps, some flights: a constant, not a param.
+EPISODES_AT_ONCE = 16
 
 
 def metrics_file(curriculum: str, condition: str):
@@ -77,17 +80,16 @@ def fly_condition(curriculum: str, condition: str) -> list:
     )
     paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
     if condition == PILOT:
-        env, policy = gym.make("GuidedLunarLander-v0"), pilot_policy
+        envs, policy = [gym.make("GuidedLunarLander-v0") for _ in range(EPISODES_AT_ONCE)], pilot_policy
     else:
         model, _, guidance = load_agent(outputs.AGENTS / curriculum, outputs.ENCODERS)
-        env, policy = make_guided_env(languages, guidance), policy_of(model)
-        if condition != AGENT:
-            env = Ablation(env, condition, guidance)
+        envs = [monitored_env(languages) for _ in range(EPISODES_AT_ONCE)]
+        policy = AgentPolicy(model, guidance, None if condition == AGENT else condition)
     episodes = (settings.episodes, settings.holdout.episodes)
     if condition in ABLATIONS:
         episodes = (settings.ablation_episodes, min(settings.ablation_episodes, settings.holdout.episodes))
-    records = fly_suites(env, policy, paper_suites, episodes[0], params.seed, condition)
-    return records + fly_suites(env, policy, {HOLDOUT: suites[HOLDOUT]}, episodes[1], params.seed, condition)
+    records = fly_suites(envs, policy, paper_suites, episodes[0], params.seed, condition)
+    return records + fly_suites(envs, policy, {HOLDOUT: suites[HOLDOUT]}, episodes[1], params.seed, condition)
 
 
 def main(argv: list[str] | None = None) -> None:

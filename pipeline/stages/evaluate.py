@@ -50,8 +50,9 @@ from pipeline.suites import paper_average
 
 EPISODES_FILE = "episodes.parquet"
 # Episodes flown side by side, their frames and observations one batch through the encoders and
-# the agent (4x faster than one at a time here). Batching changes the last float bits of the
-# networks' outputs, and so, over hundreds of steps, some flights: a constant, not a param.
+# the agent (2.7x the env steps/s of one at a time here: `bench evaluate`). Batching changes the
+# last float bits of the networks' outputs, and so, over hundreds of steps, some flights: a
+# constant, not a param.
 EPISODES_AT_ONCE = 16
 
 

@@ -61,7 +61,7 @@ training:
   touchdown_shaping: 0  # training reward only: units of Gymnasium's landing shaping (speed, tilt, legs, hold) near the pad
   shaping_form: undiscounted  # phi(s') - phi(s); `discounted` keeps the optimal policy, learns here only with pilot_steps (README)
   part_way: 0.0          # share of training episodes that start at a random later waypoint of their path
-  pilot_steps: 20000     # SAC, DDPG: the scripted pilot flies this many first env steps instead of random actions
+  pilot_steps: 20000     # SAC, DDPG: the pilot flies the first env steps; PPO: its policy is cloned from this many pilot steps
   pilot_noise: 0.3       # std of the noise on the pilot's throttles during those steps
 
 # Per algorithm: RL Zoo's tuned LunarLanderContinuous settings as the start (hyperparameters go to

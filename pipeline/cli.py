@@ -117,11 +117,13 @@ def _compare(args: argparse.Namespace) -> int:
         if args.input is None:
             document = exp_show_document(all_commits=args.experiments is not None)
         else:
-            try:
-                with open(args.input, encoding="utf-8") as f:
-                    document = json.load(f)
-            except (OSError, json.JSONDecodeError) as error:
-                raise CompareError(f"cannot read {args.input} as `dvc exp show --json` output: {error}") from None
+            document = []  # several files: their runs one after the other, in the order given
+            for file in args.input:
+                try:
+                    with open(file, encoding="utf-8") as f:
+                        document += json.load(f)
+                except (OSError, json.JSONDecodeError, TypeError) as error:
+                    raise CompareError(f"cannot read {file} as `dvc exp show --json` output: {error}") from None
         if args.experiments is not None:
             document = select_runs(document, args.experiments)
             if args.save is not None:
@@ -214,7 +216,12 @@ def main(argv: list[str] | None = None) -> int:
         description="After `dvc exp run --queue -S algo=sac,ppo,ddpg` and `dvc queue start`: the paper's "
         "three-algorithm tables (per curriculum and suite) as Markdown, from the experiments' evaluations.",
     )
-    compare.add_argument("--input", metavar="FILE", help="a saved `dvc exp show --json` (default: run it)")
+    compare.add_argument(
+        "--input",
+        metavar="FILE",
+        action="append",
+        help="a saved `dvc exp show --json` (default: run it); given again, the files' runs are taken together",
+    )
     compare.add_argument(
         "--experiments",
         metavar="PATTERN",

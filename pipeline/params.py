@@ -209,7 +209,9 @@ class TrainingParams(_Recorded):
     pilot_steps: int = limits(0, default=0)
     """Off-policy algorithms (SAC, DDPG): the scripted pilot flies this many of the first env steps
     in place of the uniform random actions SB3 takes before ``learning_starts``; its transitions stay
-    in the replay buffer (``pipeline.agents.piloted``). Not used by PPO; 0: random warm-up only."""
+    in the replay buffer (``pipeline.agents.piloted``). PPO: the pilot flies this many env steps
+    before training, and the policy and value function are fitted to its flights (behaviour
+    cloning, ``pipeline.agents.clone_pilot``; not counted in the steps). 0: no pilot."""
     pilot_noise: float = limits(0.0, 1.0, default=0.3)
     """Standard deviation of the noise added to the pilot's throttles during those steps."""
 

@@ -9,16 +9,20 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import pipeline  # noqa: F401
 from pipeline.agents import (
+    CLONED_STD,
     Checkpoint,
     GuidedEvalCallback,
     PilotWarmup,
     TrainingDiagnostics,
     algorithm,
     checkpoint_folders,
+    clone_pilot,
     discount,
+    discounted_returns,
     make_guided_env,
     make_model,
     make_training_env,
+    pilot_cloning,
     piloted,
     resume,
 )
@@ -221,6 +225,34 @@ def test_the_pilot_flies_the_warm_up_and_its_landings_reach_the_buffer_not_the_a
 def test_the_pilot_warm_up_is_for_off_policy_algorithms_only():
     with pytest.raises(TypeError, match="off-policy"):
         piloted(algorithm("ppo"))
+
+
+def test_ppo_clones_the_pilot_before_it_learns_and_acts_closer_to_it(params, guidance):
+    settings = quick(params.algos["ppo"])
+    env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
+    model = make_model("ppo", settings, env, seed=0)
+    cloning = pilot_cloning("ppo", "sb3", steps=600, noise=0.2, seed=0)
+    result = clone_pilot(model, cloning, gamma=0.999)
+    assert result["action_error_after"] < 0.85 * result["action_error_before"]  # 600 steps, untrained encoders
+    np.testing.assert_allclose(model.policy.log_std.detach().numpy(), np.log(CLONED_STD), rtol=1e-6)
+    model.learn(64 * settings.n_envs)  # PPO goes on from the cloned policy
+    assert model.num_timesteps == 64 * settings.n_envs  # the pilot's steps are not the training's
+
+
+def test_pilot_cloning_is_for_on_policy_algorithms_and_sb3_only():
+    assert pilot_cloning("sac", "sbx", steps=100, noise=0.3, seed=0) is None
+    assert pilot_cloning("ppo", "sb3", steps=0, noise=0.3, seed=0) is None
+    with pytest.raises(ParamsError, match="ppo.backend=sb3"):
+        pilot_cloning("ppo", "sbx", steps=100, noise=0.3, seed=0)
+
+
+def test_discounted_returns_restart_at_each_episode_end_and_flag_cut_off_episodes():
+    rewards = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0]])
+    dones = np.array([[False, False], [True, False], [False, False]])
+    returns, complete = discounted_returns(rewards, dones, gamma=0.5)
+    np.testing.assert_allclose(returns[:, 0], [1 + 0.5 * 2, 2, 3])
+    np.testing.assert_allclose(returns[:, 1], [1 + 0.5 + 0.25, 1 + 0.5, 1])
+    assert complete.tolist() == [[True, False], [True, False], [False, False]]
 
 
 def test_a_damaged_checkpoint_is_set_aside_and_an_older_one_used(params, guidance, tmp_path, capsys):

@@ -237,6 +237,20 @@ def test_compare_seeds_writes_the_summary_file(tmp_path, capsys):
     assert "| sac | telugu | seen | 0, 1 |" in capsys.readouterr().out
 
 
+def test_compare_takes_the_runs_of_several_input_files_together(tmp_path, capsys):
+    seeds, other = tmp_path / "seeds.json", tmp_path / "ppo.json"
+    seeds.write_text(json.dumps(seeded_runs([(100.0, 1.0), (200.0, 0.5)])), encoding="utf-8")
+    ppo = run("ppo-seed0", "ppo", 50.0, 0.25)
+    ppo["data"]["params"]["params.yaml"]["data"]["seed"] = 0
+    other.write_text(json.dumps([ppo]), encoding="utf-8")
+    out = tmp_path / "summary.json"
+    assert main(["compare", "--seeds", "--input", str(seeds), "--input", str(other), "--summary", str(out)]) == 0
+    summary = json.loads(out.read_text())
+    assert summary["sac"]["telugu"]["seen"]["seeds"] == [0, 1]
+    assert summary["ppo"]["telugu"]["seen"]["success"]["per_seed"] == [0.25]
+    assert "| ppo | telugu | seen |" in capsys.readouterr().out
+
+
 def test_a_document_without_evaluations_is_a_clear_error():
     empty = [{"rev": "workspace", "name": None, "data": {"params": {}, "metrics": {}}}]
     with pytest.raises(CompareError, match="evaluation metrics"):

@@ -20,6 +20,7 @@ import pytest
 import yaml
 from conftest import ROOT, policy_parameters, shown_numbers, with_overrides
 
+from pipeline.agents import CLONED_STD, CLONING_EPOCHS
 from pipeline.evaluation import ABLATIONS, SUMMARY_KEYS
 from pipeline.params import RECORD_VARIABLE
 
@@ -306,18 +307,20 @@ def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_p
 def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project, tiny_params_document):
     """Last in this module: the experiments leave their results in the workspace. Every algorithm
     trains through the real stage: SAC (SBX) above, PPO (SB3) and DDPG (SBX) here, with the pilot
-    warm-up asked for, which the off-policy DDPG uses and the on-policy PPO says it does not."""
+    warm-up asked for: the off-policy DDPG flies it into its buffer, the on-policy PPO clones it."""
     for algo, backend in (("ppo", "sb3"), ("ddpg", "sbx")):
         overrides = ["-S", f"algo={algo}", "-S", f"{algo}.backend={backend}", "-S", "training.pilot_steps=120"]
         output = dvc("exp", "run", *overrides, cwd=project)
         assert all(f"Running stage 'train_agent@{c}'" in output for c in ("telugu", "multi", "generated"))
         assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
-        assert ("training.pilot_steps is not used by ppo" in output) == (algo == "ppo")
+        assert ("cloned the scripted pilot into ppo (120 steps)" in output) == (algo == "ppo")
         for curriculum in ("telugu", "multi", "generated"):
             record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
             assert record["algo"] == algo and record["settings"]["backend"] == backend
             warmup = {"steps": 120, "noise": tiny_params_document["training"]["pilot_noise"], "seed": 0}
             assert record.get("pilot_warmup") == (warmup if algo == "ddpg" else None)
+            cloning = {**warmup, "epochs": CLONING_EPOCHS, "std": CLONED_STD}
+            assert record.get("pilot_cloning") == (cloning if algo == "ppo" else None)
 
 
 def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:

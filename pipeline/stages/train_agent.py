@@ -39,10 +39,12 @@ from pipeline.agents import (
     Checkpoint,
     GuidedEvalCallback,
     TrainingDiagnostics,
+    clone_pilot,
     discount,
     make_guided_env,
     make_model,
     make_training_env,
+    pilot_cloning,
     pilot_warmup,
     resume,
 )
@@ -99,8 +101,7 @@ def main(argv: list[str] | None = None) -> None:
         languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way, away_start
     )
     warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
-    if training.pilot_steps and warmup is None:
-        print(f"train_agent: training.pilot_steps is not used by {params.algo} (on-policy)")
+    cloning = pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,
@@ -115,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
         "part_way": training.part_way,
         **({"away_start": away_start} if away_start else {}),
         **({"pilot_warmup": asdict(warmup)} if warmup else {}),
+        **({"pilot_cloning": asdict(cloning)} if cloning else {}),
         "generated": asdict(params.generated[curriculum]) if generator else None,
         "settings": json.loads(json.dumps(asdict(settings))),
         "encoder_checksum": guidance.checksum,
@@ -127,6 +129,9 @@ def main(argv: list[str] | None = None) -> None:
     else:
         Checkpoint(checkpoints, training.checkpoint_every, run).clear()  # another run's, if any
         model = make_model(params.algo, settings, env, params.seed, warmup)
+        if cloning:
+            cloned = clone_pilot(model, cloning, gamma)
+            print(f"train_agent: cloned the scripted pilot into {params.algo} ({cloning.steps} steps): {cloned}")
 
     started = time.perf_counter()
     done_before = model.num_timesteps

@@ -103,6 +103,8 @@ def test_the_readme_quotes_the_committed_metrics():
 
 SEEDS_FILE = "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
 SUMMARY_FILE = "reports/summary.json"
+# `dvc exp show --json` of the other algorithms' runs (seed 0): today's defaults but `algo`.
+ALGORITHMS_FILE = "reports/algorithms.json"
 
 
 # Keys params.yaml gained after the committed seeds ran, with the value that trains as before they existed.
@@ -128,9 +130,18 @@ def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed()
         assert runs[0][1][curriculum] == committed_metrics
 
 
+def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_changed():
+    committed = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
+    runs = evaluated_runs(read(ALGORITHMS_FILE))
+    assert runs, "no run of another algorithm"
+    for name, _, params in runs:
+        assert params["algo"] != committed["algo"], f"{name} is the default algorithm's"
+        assert {**params, "algo": committed["algo"]} == committed, f"{name} differs in more than the algorithm"
+
+
 def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it():
     summary = read(SUMMARY_FILE)
-    assert summary == summary_document(read(SEEDS_FILE))
+    assert summary == summary_document(read(SEEDS_FILE) + read(ALGORITHMS_FILE))
     assert readme_block("summary") == summary_markdown(summary).strip()
     seeds = summary["encoders"]["seeds"]
     assert seeds == list(range(len(seeds))), "the seeds are 0, 1, ... with none left out"

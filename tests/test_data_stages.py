@@ -1,5 +1,6 @@
 """The collect and pairs stages on tiny params, called as library functions."""
 
+import os
 import subprocess
 import sys
 
@@ -7,6 +8,7 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+import yaml
 from conftest import ROOT
 
 from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, check_pairs, read_table, write_table
@@ -161,3 +163,24 @@ def test_a_stage_ends_a_users_mistake_with_one_line_and_status_2(stage, args, me
     assert result.returncode == 2
     assert result.stderr.strip().startswith(message) and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_a_refused_training_setting_deletes_nothing(tmp_path):
+    """PPO's pilot cloning needs the sb3 backend: the stage says so before it clears the old agent."""
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["algo"] = "ppo"
+    params["ppo"]["backend"] = "sbx"
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    previous = tmp_path / "models" / "agents" / "telugu" / "agent.json"
+    previous.parent.mkdir(parents=True)
+    previous.write_text("{}")
+    result = subprocess.run(
+        [sys.executable, "-m", "pipeline.stages.train_agent", "telugu"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert "cloning the pilot into ppo needs 'ppo.backend' sb3, not 'sbx'" in result.stderr
+    assert previous.read_text() == "{}"

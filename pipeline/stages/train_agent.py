@@ -79,6 +79,11 @@ def main(argv: list[str] | None = None) -> None:
     settings = params.algos[params.algo]
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]
+    training = params.training
+    gamma = discount(params.algo, settings)
+    # Settings that can be refused come before any work and before anything is deleted.
+    warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
+    cloning = pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
     guidance = Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
 
     out, report, checkpoints = outputs.agent_dirs(curriculum)
@@ -87,8 +92,6 @@ def main(argv: list[str] | None = None) -> None:
             shutil.rmtree(folder)
     out.mkdir(parents=True)
 
-    training = params.training
-    gamma = discount(params.algo, settings)
     generator = None
     if curriculum in params.generated:
         holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
@@ -100,8 +103,6 @@ def main(argv: list[str] | None = None) -> None:
     env = make_training_env(
         languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way, away_start
     )
-    warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
-    cloning = pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,

@@ -95,6 +95,7 @@ ppo:
     gamma: 0.999
     n_epochs: 4
     ent_coef: 0.01
+    use_sde: true           # state-dependent exploration: with Gaussian noise the mean action hovers (README)
 
 ddpg:
   steps: {telugu: 200000, multi: 250000, generated: 250000}

@@ -120,9 +120,9 @@ def pilot_warmup(name: str, backend: str, steps: int, noise: float, seed: int) -
 
 CLONING_EPOCHS = 50  # passes over the pilot's flights (20,000 steps: about 4,000 updates)
 CLONING_BATCH = 256
-# The cloned policy's action noise. Evaluation flies the mean action; with the std at the pilot's
-# 0.3, PPO's noisy policy landed 73-97% of its multi-language training episodes while its mean
-# action came to hover (11% success at 300k steps). 0.1 did not cure that (docs/design.md).
+# The cloned policy's exploration std (with `use_sde`, PPO's default, the std of the noise weights).
+# With Gaussian action noise at the pilot's 0.3 or at 0.1, PPO's noisy policy landed its training
+# episodes while its mean action, which evaluation flies, came to hover (docs/design.md).
 CLONED_STD = 0.1
 
 
@@ -563,12 +563,29 @@ class Checkpoint(BaseCallback):
         self.diagnostics = diagnostics if diagnostics is not None else []
         self._restore = random_state
         self._next = every
+        self._torch_before_noise: torch.Tensor | None = None
 
     def _on_training_start(self) -> None:
         self._next = next_multiple(self.num_timesteps, self.every)
         if self._restore is not None:  # the last moment before the first step
             set_random_state(self.model, self._restore)
             self._restore = None
+        if getattr(self.model, "use_sde", False):
+            self._watch_exploration_noise()
+
+    def _watch_exploration_noise(self) -> None:
+        """With state-dependent exploration SB3 draws a rollout's noise weights from torch's
+        generator just before ``on_rollout_start``; keep the generator as it was before that draw,
+        so that a resumed run's first rollout draws the same weights."""
+        noisy = self.model.actor if isinstance(self.model, OffPolicyAlgorithm) else self.model.policy
+        draw = noisy.reset_noise
+
+        @functools.wraps(draw)
+        def reset_noise(*args, **kwargs):
+            self._torch_before_noise = torch.get_rng_state()
+            return draw(*args, **kwargs)
+
+        noisy.reset_noise = reset_noise
 
     def _on_step(self) -> bool:
         return True
@@ -588,8 +605,11 @@ class Checkpoint(BaseCallback):
         self.model.save(partial / self.MODEL)
         if hasattr(self.model, "save_replay_buffer"):
             self.model.save_replay_buffer(partial / self.BUFFER)
+        generators = random_state(self.model)
+        if self._torch_before_noise is not None:
+            generators["torch"] = self._torch_before_noise
         state = {
-            "random": random_state(self.model),
+            "random": generators,
             "episodes": self.model.get_env().get_attr("recorded_episode"),
             "history": self.history,
             "diagnostics": self.diagnostics,

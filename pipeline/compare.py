@@ -285,7 +285,9 @@ def summary_markdown(summary: dict) -> str:
     """The headline table of ``reports/summary.json``: per algorithm, curriculum and suite, success,
     faithful success and reward over seeds, and the success of each ablation and of the pilot."""
     lines = [
-        "Mean over seeds [95% bootstrap interval over seeds]; each seed's evaluation pools its episodes.",
+        "Mean over seeds [95% bootstrap interval over seeds]; each seed's evaluation pools its episodes. "
+        "A row of one seed has no interval over seeds: its interval over episodes is in that run's "
+        "`reports/eval/<curriculum>/metrics.json`.",
         *(
             [f"Left out, their params differ in more than the seed: {', '.join(summary['left_out'])}."]
             if summary.get("left_out")

@@ -165,9 +165,19 @@ def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None
     return model, evaluation.history, steady
 
 
-@pytest.mark.parametrize(("name", "backend"), [("sac", "sbx"), ("sac", "sb3"), ("ppo", "sb3"), ("ddpg", "sbx")])
-def test_a_resumed_run_ends_exactly_as_an_uninterrupted_one(name, backend, params, guidance, tmp_path):
-    settings = replace(quick(params.algos[name], **({"n_steps": 32} if name == "ppo" else {})), backend=backend)
+@pytest.mark.parametrize(
+    ("name", "backend", "changed"),
+    [
+        ("sac", "sbx", {}),
+        ("sac", "sb3", {}),
+        ("sac", "sb3", {"use_sde": True}),  # its noise weights are drawn before a checkpoint is written
+        ("ppo", "sb3", {"n_steps": 32}),  # with use_sde, PPO's default
+        ("ddpg", "sbx", {}),
+    ],
+    ids=["sac-sbx", "sac-sb3", "sac-sb3-sde", "ppo-sb3-sde", "ddpg-sbx"],
+)
+def test_a_resumed_run_ends_exactly_as_an_uninterrupted_one(name, backend, changed, params, guidance, tmp_path):
+    settings = replace(quick(params.algos[name], **changed), backend=backend)
     total = 320
     whole, whole_curve, whole_diagnostics = train_with_checkpoints(name, settings, guidance, tmp_path / "whole", total)
     _, cut_curve, _ = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total, stop_at=230)

@@ -112,9 +112,15 @@ ALGORITHMS_FILE = "reports/algorithms.json"
 ADDED_SINCE_THE_SEEDS: dict[tuple[str, str], object] = {}
 
 
+def trained_with(params: dict) -> dict:
+    """The params a run trains and evaluates with: the other algorithms' sections left out, as the
+    stages leave them out (``${algo}`` in dvc.yaml), so that tuning PPO does not date SAC's seeds."""
+    return {key: value for key, value in params.items() if key not in ALGOS or key == params["algo"]}
+
+
 def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():
-    runs = evaluated_runs(read(SEEDS_FILE))
-    committed = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
+    runs = [(name, metrics, trained_with(params)) for name, metrics, params in evaluated_runs(read(SEEDS_FILE))]
+    committed = trained_with(yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8")))
     for (section, key), value in ADDED_SINCE_THE_SEEDS.items():
         assert committed[section][key] == value, f"{section}.{key} is not the value the committed seeds ran with"
         committed[section] = {k: v for k, v in committed[section].items() if k != key}

@@ -165,11 +165,10 @@ def test_a_stage_ends_a_users_mistake_with_one_line_and_status_2(stage, args, me
     assert len(result.stderr.strip().splitlines()) == 1
 
 
-def test_a_refused_training_setting_deletes_nothing(tmp_path):
+def test_a_refused_training_setting_deletes_nothing(tmp_path, default_params_document):
     """PPO's pilot cloning needs the sb3 backend: the stage says so before it clears the old agent."""
-    params = yaml.safe_load((ROOT / "params.yaml").read_text())
-    params["algo"] = "ppo"
-    params["ppo"]["backend"] = "sbx"
+    params = {**default_params_document, "algo": "ppo"}
+    params["ppo"] = {**params["ppo"], "backend": "sbx"}
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
     previous = tmp_path / "models" / "agents" / "telugu" / "agent.json"
     previous.parent.mkdir(parents=True)

@@ -118,9 +118,9 @@ def trained_with(params: dict) -> dict:
     return {key: value for key, value in params.items() if key not in ALGOS or key == params["algo"]}
 
 
-def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed():
+def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed(default_params_document):
     runs = [(name, metrics, trained_with(params)) for name, metrics, params in evaluated_runs(read(SEEDS_FILE))]
-    committed = trained_with(yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8")))
+    committed = trained_with(default_params_document)  # a new dict: the fixture stays as it is
     for (section, key), value in ADDED_SINCE_THE_SEEDS.items():
         assert committed[section][key] == value, f"{section}.{key} is not the value the committed seeds ran with"
         committed[section] = {k: v for k, v in committed[section].items() if k != key}
@@ -136,8 +136,8 @@ def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed()
         assert runs[0][1][curriculum] == committed_metrics
 
 
-def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_changed():
-    committed = yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
+def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_changed(default_params_document):
+    committed = default_params_document
     runs = evaluated_runs(read(ALGORITHMS_FILE))
     assert runs, "no run of another algorithm"
     for name, _, params in runs:

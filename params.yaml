@@ -99,17 +99,17 @@ ppo:
 
 ddpg:
   steps: {telugu: 200000, multi: 250000, generated: 250000}
-  n_envs: 1
-  backend: sb3
-  net_arch: [400, 300]
+  n_envs: 4                 # as SAC's: frames embedded in one batch, one update per env step
+  backend: sbx              # 1.6x SB3's DDPG here with these nets (README, "PPO and DDPG")
+  net_arch: [256, 256]      # SAC's; Zoo: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
   hyperparameters:
     learning_rate: 1.0e-3
-    buffer_size: 200000
+    buffer_size: 1000000
     batch_size: 256
-    gamma: 0.98
+    gamma: 0.99             # SAC's; Zoo: 0.98
     train_freq: 1
-    gradient_steps: 1
+    gradient_steps: -1
     learning_starts: 10000
 
 # --- Evaluation (stage evaluate, a matrix over the curricula; the paper's reward) ---

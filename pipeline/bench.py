@@ -244,7 +244,8 @@ def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
     return {part: total / steps * 1e6 for part, total in zip(parts, totals, strict=True)}
 
 
-SAC_LEARNING_STARTS = 200  # random steps before SAC's first gradient step, taken before timing
+LEARNING_STARTS = 200  # random steps before SAC's and DDPG's first gradient step, taken before timing
+OFF_POLICY = ("sac", "ddpg")
 PPO_ROLLOUT_STEPS = 64  # per env; PPO's learning cost per env step does not depend on it (n_epochs / batch_size)
 
 
@@ -268,8 +269,8 @@ def _bench_settings(name: str):
     changed = dict(settings.hyperparameters)
     if "buffer_size" in changed:
         changed["buffer_size"] = min(changed["buffer_size"], 100_000)
-    if name == "sac":
-        changed["learning_starts"] = SAC_LEARNING_STARTS
+    if name in OFF_POLICY:
+        changed["learning_starts"] = LEARNING_STARTS
     if name == "ppo":
         changed["n_steps"] = PPO_ROLLOUT_STEPS
     return replace(settings, hyperparameters=changed)
@@ -280,9 +281,9 @@ def bench_agents(
 ) -> str:
     """Guided observations (frame + CNN + text) and training, beside the plain lander.
 
-    SAC with ``params.yaml``'s settings (net_arch, batch size, update ratio) trains in each backend
-    on the plain lander and on guided observations; the ratio that matters, the last line, is the
-    configured backend's SAC on guided observations over SB3's SAC on the plain lander. PPO trains
+    SAC and DDPG with ``params.yaml``'s settings (net_arch, batch size, update ratio) train in each
+    backend on the plain lander and on guided observations; the ratio that matters, the last line, is
+    the configured backend's SAC on guided observations over SB3's SAC on the plain lander. PPO trains
     with the params' ``n_envs`` envs, SB3 on the plain lander against the configured backend on
     guided observations. The last table splits a guided step into its parts. On one torch (and
     JAX) thread, as ``train_agent`` trains (:func:`pipeline.machine.use_torch_threads`).
@@ -312,19 +313,20 @@ def bench_agents(
     rates = measure(variants, steps, rounds)
     plain = next(iter(rates.values()))
 
-    # Plain: one env and one update per step, as SB3's SAC is usually run; guided: the params' envs
-    # with the params' update ratio (their frames embedded in one batch), as train_agent trains.
-    sac_settings = _bench_settings("sac")
-    one_env = replace(sac_settings, n_envs=1, hyperparameters={**sac_settings.hyperparameters, "gradient_steps": 1})
+    # Plain: one env and one update per step, as SB3's SAC and DDPG are usually run; guided: the
+    # params' envs with the params' update ratio (their frames embedded in one batch), as train_agent trains.
+    off_policy = {name: _bench_settings(name) for name in OFF_POLICY}
     learners = {}
-    for backend in BACKENDS:
-        plain_model = make_model("sac", replace(one_env, backend=backend), gym.make("LunarLanderContinuous-v3"), 0)
-        guided = make_training_env(languages, sac_settings.n_envs, guidance, 0)
-        guided_model = make_model("sac", replace(sac_settings, backend=backend), guided, 0)
-        for where, model in (("plain", plain_model), ("guided", guided_model)):
-            model.learn(SAC_LEARNING_STARTS + 50)  # the random steps, and JAX's compilation
-            learners[f"{backend} {where}"] = _learner_stepper(model)
-    sac = measure(learners, sac_steps, rounds)
+    for name, settings in off_policy.items():
+        one_env = replace(settings, n_envs=1, hyperparameters={**settings.hyperparameters, "gradient_steps": 1})
+        for backend in BACKENDS:
+            plain_model = make_model(name, replace(one_env, backend=backend), gym.make("LunarLanderContinuous-v3"), 0)
+            guided = make_training_env(languages, settings.n_envs, guidance, 0)
+            guided_model = make_model(name, replace(settings, backend=backend), guided, 0)
+            for where, model in (("plain", plain_model), ("guided", guided_model)):
+                model.learn(LEARNING_STARTS + 50)  # the random steps, and JAX's compilation
+                learners[f"{name} {backend} {where}"] = _learner_stepper(model)
+    learned = measure(learners, sac_steps, rounds)
 
     ppo_settings = _bench_settings("ppo")
     ppo_envs = ppo_settings.n_envs
@@ -338,8 +340,6 @@ def bench_agents(
     ppo = measure({"plain": _learner_stepper(ppo_plain), "guided": _learner_stepper(ppo_guided)}, 2 * rollout, rounds)
 
     costs = guided_step_costs(guidance, steps)
-    sac_backend, ppo_backend = sac_settings.backend, ppo_settings.backend
-    hyper = sac_settings.hyperparameters
     lines = [
         f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
         f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round.",
@@ -348,34 +348,39 @@ def bench_agents(
         "|---|---:|---:|",
     ]
     lines += [f"| {name} | {rate:,.0f} | {rate / plain:.2f} |" for name, rate in rates.items()]
-    lines += [
-        "",
-        f"SAC with params.yaml's settings: net_arch {list(sac_settings.net_arch)}, batch {hyper.get('batch_size')}, "
-        "one gradient step per env step; on the plain lander 1 env, on guided observations the params' "
-        f"{sac_settings.n_envs} (train_freq {hyper.get('train_freq')}, gradient_steps {hyper.get('gradient_steps')}); "
-        f"{sac_steps} training steps per round after {SAC_LEARNING_STARTS} random ones. Configured backend: "
-        f"{sac_backend}.",
-        "",
-        "| SAC | env steps/s | ratio to SB3 on the plain lander |",
-        "|---|---:|---:|",
-    ]
-    base = sac["sb3 plain"]
-    for backend in BACKENDS:
+    ratios = {}
+    for name, settings in off_policy.items():
+        hyper = settings.hyperparameters
         lines += [
-            f"| {backend}, LunarLanderContinuous-v3 | {sac[f'{backend} plain']:,.1f} | "
-            f"{sac[f'{backend} plain'] / base:.2f} |",
-            f"| {backend}, guided observations, {sac_settings.n_envs} env(s) | {sac[f'{backend} guided']:,.1f} | "
-            f"{sac[f'{backend} guided'] / base:.2f} |",
+            "",
+            f"{name.upper()} with params.yaml's settings: net_arch {list(settings.net_arch)}, batch "
+            f"{hyper.get('batch_size')}, one gradient step per env step; on the plain lander 1 env, on guided "
+            f"observations the params' {settings.n_envs} (train_freq {hyper.get('train_freq')}, gradient_steps "
+            f"{hyper.get('gradient_steps')}); {sac_steps} training steps per round after {LEARNING_STARTS} random "
+            f"ones. Configured backend: {settings.backend}.",
+            "",
+            f"| {name.upper()} | env steps/s | ratio to SB3 on the plain lander |",
+            "|---|---:|---:|",
         ]
+        rate = {key.split(" ", 1)[1]: value for key, value in learned.items() if key.startswith(f"{name} ")}
+        base = rate["sb3 plain"]
+        for backend in BACKENDS:
+            lines += [
+                f"| {name} {backend}, LunarLanderContinuous-v3 | {rate[f'{backend} plain']:,.1f} | "
+                f"{rate[f'{backend} plain'] / base:.2f} |",
+                f"| {name} {backend}, guided observations, {settings.n_envs} env(s) | "
+                f"{rate[f'{backend} guided']:,.1f} | {rate[f'{backend} guided'] / base:.2f} |",
+            ]
+        ratios[name] = rate[f"{settings.backend} guided"] / base
     lines += [
         "",
         f"PPO with params.yaml's settings, {ppo_envs} envs, rollouts of {PPO_ROLLOUT_STEPS} steps per env (the "
-        f"learning cost per step is n_epochs / batch_size: unchanged). Configured backend: {ppo_backend}.",
+        f"learning cost per step is n_epochs / batch_size: unchanged). Configured backend: {ppo_settings.backend}.",
         "",
         "| PPO | env steps/s | ratio |",
         "|---|---:|---:|",
         f"| sb3, LunarLanderContinuous-v3 | {ppo['plain']:,.0f} | 1.00 |",
-        f"| {ppo_backend}, guided observations (batched CNN) | {ppo['guided']:,.0f} | "
+        f"| {ppo_settings.backend}, guided observations (batched CNN) | {ppo['guided']:,.0f} | "
         f"{ppo['guided'] / ppo['plain']:.2f} |",
         "",
         f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
@@ -384,8 +389,9 @@ def bench_agents(
         f"| all | {sum(costs.values()):,.0f} |",
         f"| a plain LunarLanderContinuous-v3 step, for comparison | {1e6 / plain:,.0f} |",
         "",
+        f"ddpg guided / sb3 ddpg plain: {ratios['ddpg']:.2f}",
         f"ppo guided / sb3 ppo plain: {ppo['guided'] / ppo['plain']:.2f}",
-        f"sac guided / sb3 sac plain: {sac[f'{sac_backend} guided'] / base:.2f}",
+        f"sac guided / sb3 sac plain: {ratios['sac']:.2f}",
     ]
     return "\n".join(lines)
 

@@ -12,17 +12,21 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
         "LunarLanderContinuous-v3 (plain)",
         "guided + embeddings, 1 env",
         "guided + embeddings, 2 envs (batched CNN)",
+        *(
+            f"{algo} {backend}, {where}"
+            for algo in ("sac", "ddpg")
+            for backend in ("sb3", "sbx")
+            for where in ("LunarLanderContinuous-v3", "guided observations, 4 env(s)")
+        ),
         "sb3, LunarLanderContinuous-v3",
-        "sb3, guided observations, 4 env(s)",
-        "sbx, LunarLanderContinuous-v3",
-        "sbx, guided observations, 4 env(s)",
         "sb3, guided observations (batched CNN)",
     ]:
         assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
     assert "1 thread(s), as training" in table
-    last = table.splitlines()[-2:]
-    assert re.fullmatch(r"ppo guided / sb3 ppo plain: \d+\.\d\d", last[0])
-    assert re.fullmatch(r"sac guided / sb3 sac plain: \d+\.\d\d", last[1])
+    last = table.splitlines()[-3:]
+    assert re.fullmatch(r"ddpg guided / sb3 ddpg plain: \d+\.\d\d", last[0])
+    assert re.fullmatch(r"ppo guided / sb3 ppo plain: \d+\.\d\d", last[1])
+    assert re.fullmatch(r"sac guided / sb3 sac plain: \d+\.\d\d", last[2])
     parts = ["env step (physics, waypoints, reward)", "200x300 frame", "area downsampling to 50x75, to tensor"]
     parts += ["CNN forward", "text embedding (cache)", "28-dim observation"]
     costs = {name: float(rows[name].split("|")[2].replace(",", "")) for name in [*parts, "all"]}

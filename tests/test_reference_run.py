@@ -142,7 +142,9 @@ def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_cha
     assert runs, "no run of another algorithm"
     for name, _, params in runs:
         assert params["algo"] != committed["algo"], f"{name} is the default algorithm's"
-        assert {**params, "algo": committed["algo"]} == committed, f"{name} differs in more than the algorithm"
+        # Each run against the defaults with its algorithm selected: tuning DDPG does not date PPO's run.
+        selected = trained_with({**committed, "algo": params["algo"]})
+        assert trained_with(params) == selected, f"{name} differs from the defaults in more than the algorithm"
 
 
 def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it():

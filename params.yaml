@@ -100,7 +100,7 @@ ppo:
 ddpg:
   steps: {telugu: 200000, multi: 250000, generated: 250000}
   n_envs: 4                 # as SAC's: frames embedded in one batch, one update per env step
-  backend: sbx              # 1.6x SB3's DDPG here with these nets (README, "PPO and DDPG")
+  backend: sbx              # as SAC's: `python -m pipeline bench agents` times both backends
   net_arch: [256, 256]      # SAC's; Zoo: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
   hyperparameters:

@@ -362,16 +362,15 @@ def bench_agents(
             f"| {name.upper()} | env steps/s | ratio to SB3 on the plain lander |",
             "|---|---:|---:|",
         ]
-        rate = {key.split(" ", 1)[1]: value for key, value in learned.items() if key.startswith(f"{name} ")}
-        base = rate["sb3 plain"]
+        base = learned[f"{name} sb3 plain"]
         for backend in BACKENDS:
+            plain_rate, guided_rate = learned[f"{name} {backend} plain"], learned[f"{name} {backend} guided"]
             lines += [
-                f"| {name} {backend}, LunarLanderContinuous-v3 | {rate[f'{backend} plain']:,.1f} | "
-                f"{rate[f'{backend} plain'] / base:.2f} |",
+                f"| {name} {backend}, LunarLanderContinuous-v3 | {plain_rate:,.1f} | {plain_rate / base:.2f} |",
                 f"| {name} {backend}, guided observations, {settings.n_envs} env(s) | "
-                f"{rate[f'{backend} guided']:,.1f} | {rate[f'{backend} guided'] / base:.2f} |",
+                f"{guided_rate:,.1f} | {guided_rate / base:.2f} |",
             ]
-        ratios[name] = rate[f"{settings.backend} guided"] / base
+        ratios[name] = learned[f"{name} {settings.backend} guided"] / base
     lines += [
         "",
         f"PPO with params.yaml's settings, {ppo_envs} envs, rollouts of {PPO_ROLLOUT_STEPS} steps per env (the "

@@ -18,6 +18,7 @@ from gymnasium.envs.box2d.lunar_lander import LunarLander
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.machine import machine_description
+from pipeline.params import HYPERPARAMETERS, AlgoParams
 from pipeline.render import FRAME_H, FRAME_W
 
 
@@ -260,6 +261,16 @@ def _learner_stepper(model) -> Callable[[int], float]:
     return run
 
 
+def in_backend(settings: AlgoParams, name: str, backend: str) -> AlgoParams:
+    """Algorithm ``name``'s ``settings`` trained by ``backend`` instead, less the hyperparameters
+    that only the other backend's class takes (SBX's ``qf_learning_rate``): for measuring, and
+    testing, both backends on one ``params.yaml``. A run's params keep them, and are refused
+    where the run's backend has none (``pipeline.params``)."""
+    allowed = HYPERPARAMETERS[name, backend]
+    hyperparameters = {key: value for key, value in settings.hyperparameters.items() if key in allowed}
+    return replace(settings, backend=backend, hyperparameters=hyperparameters)
+
+
 def _bench_settings(name: str):
     """``params.yaml``'s settings of algorithm ``name``, sized for a benchmark round: a smaller
     replay buffer and PPO rollout, neither of which changes the cost of a step."""
@@ -320,9 +331,9 @@ def bench_agents(
     for name, settings in off_policy.items():
         one_env = replace(settings, n_envs=1, hyperparameters={**settings.hyperparameters, "gradient_steps": 1})
         for backend in BACKENDS:
-            plain_model = make_model(name, replace(one_env, backend=backend), gym.make("LunarLanderContinuous-v3"), 0)
+            plain_model = make_model(name, in_backend(one_env, name, backend), gym.make("LunarLanderContinuous-v3"), 0)
             guided = make_training_env(languages, settings.n_envs, guidance, 0)
-            guided_model = make_model(name, replace(settings, backend=backend), guided, 0)
+            guided_model = make_model(name, in_backend(settings, name, backend), guided, 0)
             for where, model in (("plain", plain_model), ("guided", guided_model)):
                 model.learn(LEARNING_STARTS + 50)  # the random steps, and JAX's compilation
                 learners[f"{name} {backend} {where}"] = _learner_stepper(model)
@@ -332,7 +343,7 @@ def bench_agents(
     ppo_envs = ppo_settings.n_envs
     rollout = PPO_ROLLOUT_STEPS * ppo_envs
     ppo_plain = make_model(
-        "ppo", replace(ppo_settings, backend="sb3"), make_vec_env("LunarLanderContinuous-v3", ppo_envs, seed=0), 0
+        "ppo", in_backend(ppo_settings, "ppo", "sb3"), make_vec_env("LunarLanderContinuous-v3", ppo_envs, seed=0), 0
     )
     ppo_guided = make_model("ppo", ppo_settings, make_training_env(languages, ppo_envs, guidance, 0), 0)
     for model in (ppo_plain, ppo_guided):

@@ -26,6 +26,7 @@ from pipeline.agents import (
     piloted,
     resume,
 )
+from pipeline.bench import in_backend
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
@@ -105,10 +106,21 @@ def test_encoders_that_do_not_match_fail_clearly(encoder_dir):
         Guidance(encoder_dir, expected_checksum="0" * 64)
 
 
+def test_settings_moved_to_the_other_backend_leave_out_only_its_unknown_hyperparameters(params):
+    ddpg = params.algos["ddpg"]
+    sbx = replace(ddpg, backend="sbx", hyperparameters={**ddpg.hyperparameters, "qf_learning_rate": 1e-3})
+    sb3 = in_backend(sbx, "ddpg", "sb3")
+    assert sb3.backend == "sb3" and sb3.hyperparameters == {
+        key: value for key, value in sbx.hyperparameters.items() if key != "qf_learning_rate"
+    }
+    assert in_backend(sbx, "ddpg", "sbx") == sbx
+    assert replace(in_backend(sb3, "ddpg", "sbx"), backend="sb3") == sb3  # nothing is added back
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("name", ALGOS)
 def test_each_algorithm_trains_saves_reloads_and_acts(name, backend, params, guidance, tmp_path):
-    settings = replace(quick(params.algos[name]), backend=backend)
+    settings = in_backend(quick(params.algos[name]), name, backend)
     env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
     model = make_model(name, settings, env, seed=0)
     evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=128, episodes=1)
@@ -177,7 +189,7 @@ def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None
     ids=["sac-sbx", "sac-sb3", "sac-sb3-sde", "ppo-sb3-sde", "ddpg-sbx"],
 )
 def test_a_resumed_run_ends_exactly_as_an_uninterrupted_one(name, backend, changed, params, guidance, tmp_path):
-    settings = replace(quick(params.algos[name], **changed), backend=backend)
+    settings = in_backend(quick(params.algos[name], **changed), name, backend)
     total = 320
     whole, whole_curve, whole_diagnostics = train_with_checkpoints(name, settings, guidance, tmp_path / "whole", total)
     _, cut_curve, _ = train_with_checkpoints(name, settings, guidance, tmp_path / "cut", total, stop_at=230)
@@ -323,7 +335,7 @@ def test_the_allowed_hyperparameters_are_the_classes_keyword_arguments(name, bac
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_the_same_seed_trains_the_same_agent(backend, params, guidance):
-    settings = replace(quick(params.algos["sac"]), backend=backend)
+    settings = in_backend(quick(params.algos["sac"]), "sac", backend)
     obs = make_guided_env(["te"], guidance).reset(seed=3)[0]
     actions = []
     for _ in range(2):

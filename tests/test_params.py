@@ -24,6 +24,10 @@ def test_the_default_params_are_valid():
         ({"ppo": {"hyperparameters": {"gamma": 1.5}}}, r"'ppo.hyperparameters.gamma' must be a number in \(0, 1\]"),
         ({"ddpg": {"hyperparameters": {"batch_size": "big"}}}, "'ddpg.hyperparameters.batch_size' must be a number"),
         (
+            {"ddpg": {"backend": "sb3", "hyperparameters": {"qf_learning_rate": 1e-3}}},
+            r"'ddpg.hyperparameters' has unknown \['qf_learning_rate'\]; allowed for sb3 ddpg: batch_size",
+        ),
+        (
             {"evaluate": {"holdout": {"paths": 0, "episodes": 1, "seed": 1}}},
             r"'evaluate.holdout.paths' must be an integer in \[1, 500\]",
         ),

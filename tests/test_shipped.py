@@ -2,13 +2,13 @@
 
 import json
 import shutil
-from dataclasses import replace
 
 import numpy as np
 import pytest
 from test_agents import quick
 
 from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent, make_model, make_training_env
+from pipeline.bench import in_backend
 from pipeline.params import ALGOS, BACKENDS
 from pipeline.shipped import (
     ENCODERS,
@@ -25,7 +25,7 @@ from pipeline.stages import outputs
 
 def tiny_agent(name, backend, params, guidance, folder):
     """An untrained agent saved as ``train_agent`` saves one, with the record ``load_agent`` reads."""
-    settings = replace(quick(params.algos[name]), backend=backend)
+    settings = in_backend(quick(params.algos[name]), name, backend)
     model = make_model(name, settings, make_training_env(["te"], settings.n_envs, guidance, seed=0), seed=0)
     folder.mkdir(parents=True)
     model.save(folder / MODEL_FILE)

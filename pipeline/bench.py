@@ -18,7 +18,7 @@ from gymnasium.envs.box2d.lunar_lander import LunarLander
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.machine import machine_description
-from pipeline.params import HYPERPARAMETERS, AlgoParams
+from pipeline.params import BACKENDS, HYPERPARAMETERS, AlgoParams, load_params
 from pipeline.render import FRAME_H, FRAME_W
 
 
@@ -274,8 +274,6 @@ def in_backend(settings: AlgoParams, name: str, backend: str) -> AlgoParams:
 def _bench_settings(name: str):
     """``params.yaml``'s settings of algorithm ``name``, sized for a benchmark round: a smaller
     replay buffer and PPO rollout, neither of which changes the cost of a step."""
-    from pipeline.params import load_params
-
     settings = load_params().algos[name]
     changed = dict(settings.hyperparameters)
     if "buffer_size" in changed:
@@ -305,7 +303,6 @@ def bench_agents(
     from pipeline.agents import make_model, make_training_env
     from pipeline.guidance import Guidance, GuidedObservation
     from pipeline.machine import use_torch_threads
-    from pipeline.params import BACKENDS
 
     use_torch_threads()
     guidance = Guidance(_encoder_dir(encoders))
@@ -425,7 +422,6 @@ def bench_evaluate(
     from pipeline.evaluation import AgentPolicy, curriculum_suites, fly_suites
     from pipeline.guidance import Guidance
     from pipeline.machine import use_torch_threads
-    from pipeline.params import load_params
     from pipeline.stages.evaluate import EPISODES_AT_ONCE
 
     use_torch_threads()

@@ -317,7 +317,7 @@ def make_training_env(
 
     def make() -> gym.Env:
         env = monitored_env(languages, shaping, generator, part_way, away_start)
-        return EpisodeRecorder(FrameObservation(env, guidance.phrase_index))
+        return EpisodeRecorder(FrameObservation(env, guidance))
 
     venv = DummyVecEnv([make] * n_envs)
     venv.seed(seed)

@@ -121,6 +121,18 @@ def bench_env(steps: int = 3000, rounds: int = 5, seed: int = 0) -> str:
     return "\n".join(lines)
 
 
+def seconds_per_call(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall time of ``repeats`` calls of ``fn``, after 10 calls to warm it up."""
+    for _ in range(10):
+        fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return median(times)
+
+
 def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
     """Latency of the image and text encoders on one CPU thread, as a Markdown table."""
     import torch
@@ -138,19 +150,9 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
         model = BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).eval()
         frames = np.random.default_rng(seed).integers(0, 256, size=(16, FRAME_H, FRAME_W, 3), dtype=np.uint8)
 
-        def per_call(fn) -> float:
-            for _ in range(10):
-                fn()
-            times = []
-            for _ in range(repeats):
-                start = time.perf_counter()
-                fn()
-                times.append(time.perf_counter() - start)
-            return median(times)
-
-        one = per_call(lambda: model.embed_frames(frames[:1]))
-        batch = per_call(lambda: model.embed_frames(frames))
-        text = per_call(lambda: model.embed_texts(texts[:1]))
+        one = seconds_per_call(lambda: model.embed_frames(frames[:1]), repeats)
+        batch = seconds_per_call(lambda: model.embed_frames(frames), repeats)
+        text = seconds_per_call(lambda: model.embed_texts(texts[:1]), repeats)
     finally:
         torch.set_num_threads(threads)
     parameters = sum(p.numel() for p in model.image.parameters())
@@ -212,13 +214,13 @@ def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
     from pipeline.guidance import _target_phrase
 
     env = gym.make("GuidedLunarLander-v0", render_mode="rgb_array")
-    image = guidance.model.image
+    image_encoder = guidance.model.image
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 2)).astype(np.float32)
     parts = [
         "env step (physics, waypoints, reward)",
         "text embedding (cache)",
-        "200x300 frame",
-        "area downsampling to 50x75, to tensor",
+        f"frame drawn downsampled to {FRAME_H // guidance.downsample}x{FRAME_W // guidance.downsample}",
+        "to tensor",
         "CNN forward",
         "28-dim observation",
     ]
@@ -230,12 +232,12 @@ def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
         clock.append(time.perf_counter())
         text = guidance.text_embedding(_target_phrase(env))
         clock.append(time.perf_counter())
-        frame = env.unwrapped.render()
+        image = guidance.image(env)
         clock.append(time.perf_counter())
-        images = image.preprocess(frame[None])
+        images = image_encoder.to_tensor(image[None])
         clock.append(time.perf_counter())
         with torch.inference_mode():
-            embedding = image.from_preprocessed(images).numpy()
+            embedding = image_encoder.from_preprocessed(images).numpy()
         clock.append(time.perf_counter())
         np.concatenate([sensors[None].astype(np.float32), embedding.astype(np.float32), text[None]], axis=1)
         clock.append(time.perf_counter())
@@ -347,6 +349,11 @@ def bench_agents(
         model.learn(rollout)
     ppo = measure({"plain": _learner_stepper(ppo_plain), "guided": _learner_stepper(ppo_guided)}, 2 * rollout, rounds)
 
+    # PPO's ceiling with this CNN: a guided step costs at least a plain one plus the CNN's share.
+    images = np.stack([guidance.image(env) for env in ppo_guided.get_env().get_attr("unwrapped")])
+    cnn = seconds_per_call(lambda: guidance.model.embed_downsampled(images), 100) / ppo_envs
+    ppo_ceiling = (1 / ppo["plain"]) / (1 / ppo["plain"] + cnn)
+
     costs = guided_step_costs(guidance, steps)
     lines = [
         f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
@@ -389,6 +396,9 @@ def bench_agents(
         f"| sb3, LunarLanderContinuous-v3 | {ppo['plain']:,.0f} | 1.00 |",
         f"| {ppo_settings.backend}, guided observations (batched CNN) | {ppo['guided']:,.0f} | "
         f"{ppo['guided'] / ppo['plain']:.2f} |",
+        "",
+        f"PPO's ceiling with this CNN: a batch of {ppo_envs} frames costs {cnn * 1e6:,.0f} us a frame, so with "
+        f"every other part of a guided step as cheap as a plain step the ratio would be {ppo_ceiling:.2f}.",
         "",
         f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
         "|---|---:|",

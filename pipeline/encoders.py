@@ -23,13 +23,12 @@ from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from torch import nn
 
 from pipeline.lexicon import normalize
-from pipeline.render import FRAME_SHAPE
+from pipeline.render import FRAME_SHAPE, area_downsample
 
 WEIGHTS_FILE = "weights.pt"
 VOCABULARY_FILE = "vocabulary.json"
@@ -109,10 +108,14 @@ class ImageEncoder(nn.Module):
         Parameter-free, so training computes it once per frame (:meth:`from_preprocessed`).
         """
         frames = frames.numpy() if isinstance(frames, torch.Tensor) else frames
-        if self.downsample > 1:
-            height, width = frames.shape[1] // self.downsample, frames.shape[2] // self.downsample
-            frames = np.stack([cv2.resize(f, (width, height), interpolation=cv2.INTER_AREA) for f in frames])
-        return torch.from_numpy(frames).permute(0, 3, 1, 2).float().div_(255.0)
+        return self.to_tensor(np.stack([area_downsample(f, self.downsample) for f in frames]))
+
+    @staticmethod
+    def to_tensor(images: np.ndarray) -> torch.Tensor:
+        """Downsampled ``uint8`` images ``(batch, h / d, w / d, 3)`` -> the network's float input."""
+        # A fresh C-ordered copy: torch picks its convolution kernel by the strides (a view such as
+        # ``image[None]`` has a zero batch stride), and the last bits of the embedding with it.
+        return torch.from_numpy(np.array(images, dtype=np.uint8, order="C")).permute(0, 3, 1, 2).float().div_(255.0)
 
     def from_preprocessed(self, images: torch.Tensor) -> torch.Tensor:
         return self.head(self.features(images))
@@ -163,6 +166,12 @@ class BimodalEncoder(nn.Module):
     def embed_frames(self, frames: np.ndarray) -> np.ndarray:
         """Image embeddings of ``uint8`` frames ``(batch, 200, 300, 3)`` as a float32 array."""
         return self.image(np.ascontiguousarray(frames)).numpy().astype(np.float32)
+
+    @torch.inference_mode()
+    def embed_downsampled(self, images: np.ndarray) -> np.ndarray:
+        """Image embeddings of frames already downsampled (``FrameRenderer.downsampled``), ``uint8``
+        ``(batch, 200 / d, 300 / d, 3)``: the same numbers as :meth:`embed_frames` of the frames."""
+        return self.image.from_preprocessed(self.image.to_tensor(images)).numpy().astype(np.float32)
 
     def save(self, folder: str | Path) -> None:
         folder = Path(folder)

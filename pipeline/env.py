@@ -112,9 +112,10 @@ class GuidedLunarLander(LunarLander):
 
     ## Rendering
     ``render_mode="rgb_array"``: ``render()`` returns the paper's 200 x 300 RGB frame with the grid
-    (``pipeline.render``), drawn with OpenCV, not pygame. Engine particles (decoration only, no
-    effect on the lander) exist only when a render mode is set, as in LunarLander; they age each
-    step here, so ``render()`` has no side effects.
+    (``pipeline.render``), drawn with OpenCV, not pygame; ``render_downsampled(factor)`` the same
+    frame area-averaged ``factor`` times smaller, as the image encoder sees it, drawn only where
+    something moves. Engine particles (decoration only, no effect on the lander) exist only when a
+    render mode is set, as in LunarLander; they age each step here, so rendering has no side effects.
 
     ## Arguments
     ``gym.make("GuidedLunarLander-v0", paths=None, languages=None, render_mode=None, generator=None,
@@ -300,3 +301,10 @@ class GuidedLunarLander(LunarLander):
         if self.render_mode is None:
             return super().render()  # Gymnasium's warning about the missing render mode
         return self._renderer(self)
+
+    def render_downsampled(self, factor: int) -> np.ndarray:
+        """The frame of ``render()`` area-averaged ``factor`` times smaller (what the image encoder
+        sees first), byte for byte, drawn only where the lander and the particles are."""
+        if self.render_mode is None:
+            raise ValueError('render_downsampled needs the env made with render_mode="rgb_array"')
+        return self._renderer.downsampled(self, factor)

@@ -401,9 +401,9 @@ class AgentPolicy:
     def observe(self, runs: Sequence[EpisodeRun]) -> np.ndarray:
         """The guided observations ``(len(runs), 8 + 2d)`` the model sees, ablated."""
         sensors = np.stack([run.observation for run in runs])
-        frames = np.stack([run.env.unwrapped.render() for run in runs])
+        images = np.stack([self.guidance.image(run.env) for run in runs])
         texts = np.stack([self.guidance.text_embedding(self._phrase(run)) for run in runs])
-        observations = self.guidance.observe(sensors, frames, texts)
+        observations = self.guidance.observe(sensors, images, texts)
         if self.ablation == "text_zeroed":
             observations[:, self.text_part] = 0.0
         elif self.ablation == "frame_zeroed":

@@ -8,8 +8,11 @@ Two wrappers share one :class:`Guidance`:
 
 * :class:`GuidedObservation` (``gymnasium.ObservationWrapper``) for one env: flying, evaluation;
 * :class:`GuidanceVecEnv` (SB3 ``VecEnvWrapper``) for training: the per-env
-  :class:`FrameObservation` wrapper hands over the raw frame and the target's phrase index, and
-  the frames of all envs are embedded in one batch.
+  :class:`FrameObservation` wrapper hands over the frame and the target's phrase index, and the
+  frames of all envs are embedded in one batch.
+
+The frames are rendered already downsampled (``GuidedLunarLander.render_downsampled``): the
+numbers the CNN sees, byte for byte, without drawing or averaging the whole 200 x 300 frame.
 
 Text embeddings are computed once per phrase (every phrase of the lexicon, at start-up).
 """
@@ -66,6 +69,7 @@ class Guidance:
                 f"trained with ({expected_checksum[:12]}): retrain the agent or restore those encoders"
             )
         self.embedding_dim = dim
+        self.downsample = self.model.config.downsample
         lexicon = lexicon or default_lexicon()
         self.phrases = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
         self.phrase_index = {phrase: i for i, phrase in enumerate(self.phrases)}
@@ -90,9 +94,19 @@ class Guidance:
             self.text_embeddings = np.concatenate([self.text_embeddings, self.model.embed_texts([phrase])])
         return self.text_embeddings[index]
 
-    def observe(self, sensors: np.ndarray, frames: np.ndarray, texts: np.ndarray) -> np.ndarray:
-        """Batched: ``(n, 8)`` sensors, ``(n, 200, 300, 3)`` frames, ``(n, d)`` text embeddings -> ``(n, 8 + 2d)``."""
-        return np.concatenate([np.asarray(sensors, dtype=np.float32), self.model.embed_frames(frames), texts], axis=1)
+    def image(self, env: gym.Env) -> np.ndarray:
+        """The env's current frame as the image encoder takes it (downsampled)."""
+        return env.unwrapped.render_downsampled(self.downsample)
+
+    def image_shape(self) -> tuple[int, int, int]:
+        height, width, colors = FRAME_SHAPE
+        return height // self.downsample, width // self.downsample, colors
+
+    def observe(self, sensors: np.ndarray, images: np.ndarray, texts: np.ndarray) -> np.ndarray:
+        """Batched: ``(n, 8)`` sensors, ``(n, h, w, 3)`` images of :meth:`image`, ``(n, d)`` text
+        embeddings -> ``(n, 8 + 2d)``."""
+        embeddings = self.model.embed_downsampled(images)
+        return np.concatenate([np.asarray(sensors, dtype=np.float32), embeddings, texts], axis=1)
 
 
 def _target_phrase(env: gym.Env) -> str:
@@ -111,31 +125,33 @@ class GuidedObservation(gym.ObservationWrapper):
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
         text = self.guidance.text_embedding(_target_phrase(self.env))
-        frame = self.env.unwrapped.render()
-        return self.guidance.observe(observation[None], frame[None], text[None])[0]
+        image = self.guidance.image(self.env)
+        return self.guidance.observe(observation[None], image[None], text[None])[0]
 
 
 class FrameObservation(gym.ObservationWrapper):
-    """Per-env half of :class:`GuidanceVecEnv`: sensors, the raw frame and the target's phrase index."""
+    """Per-env half of :class:`GuidanceVecEnv`: sensors, the frame (downsampled, :meth:`Guidance.image`)
+    and the target's phrase index."""
 
-    def __init__(self, env: gym.Env, phrase_index: dict[str, int]) -> None:
+    def __init__(self, env: gym.Env, guidance: Guidance) -> None:
         super().__init__(env)
         if env.unwrapped.render_mode != "rgb_array":
             raise ValueError('FrameObservation needs the env made with render_mode="rgb_array"')
-        self.phrase_index = phrase_index
+        self.guidance = guidance
         self.observation_space = spaces.Dict(
             {
                 "sensors": env.observation_space,
-                "frame": spaces.Box(0, 255, shape=FRAME_SHAPE, dtype=np.uint8),
-                "target": spaces.Discrete(len(phrase_index)),
+                "frame": spaces.Box(0, 255, shape=guidance.image_shape(), dtype=np.uint8),
+                "target": spaces.Discrete(len(guidance.phrase_index)),
             }
         )
 
     def observation(self, observation: np.ndarray) -> dict:
         phrase = _target_phrase(self.env)
-        if phrase not in self.phrase_index:
+        if phrase not in self.guidance.phrase_index:
             raise KeyError(f"target phrase {phrase!r} is not in the lexicon the guidance was built from")
-        return {"sensors": observation, "frame": self.env.unwrapped.render(), "target": self.phrase_index[phrase]}
+        target = self.guidance.phrase_index[phrase]
+        return {"sensors": observation, "frame": self.guidance.image(self.env), "target": target}
 
 
 class GuidanceVecEnv(VecEnvWrapper):

@@ -7,7 +7,8 @@ scene is the same as Gymnasium's (a test compares the two): black sky, white gro
 and its legs in Gymnasium's colours, engine particles coloured by their remaining life, the pad's
 flags, and the 3x3 region grid of the paper's Figure 1 on top.
 
-The terrain, which does not move within an episode, is drawn once per episode and copied.
+The terrain, which does not move within an episode, is drawn once per episode and copied;
+:meth:`FrameRenderer.downsampled` redraws only the blocks around what moves.
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ _SUBPIXEL = float(1 << SUBPIXEL_BITS)
 PARTICLE_RADIUS = 4
 FLAG_POLE_PX = 50 / 2  # Gymnasium's flag geometry, in its 600 x 400 pixels, halved
 FLAG_W_PX, FLAG_H_PX = 25 / 2, 10 / 2
+# Pixels an antialiased edge, a one-pixel outline or a particle's disc reaches beyond its vertices or
+# centre (at most two): the window that :meth:`FrameRenderer.downsampled` redraws keeps this margin.
+DRAW_MARGIN = 3
 
 
 def _to_pixels(points: np.ndarray) -> np.ndarray:
@@ -41,6 +45,14 @@ def _to_pixels(points: np.ndarray) -> np.ndarray:
     pixels[:, 0] = points[:, 0] * PIXELS_PER_UNIT
     pixels[:, 1] = (WORLD_H - points[:, 1]) * PIXELS_PER_UNIT
     return np.rint(pixels * _SUBPIXEL).astype(np.int32)
+
+
+def area_downsample(frame: np.ndarray, factor: int) -> np.ndarray:
+    """``frame`` made ``factor`` times smaller by pixel-area averaging (OpenCV's ``INTER_AREA``)."""
+    if factor == 1:
+        return frame
+    height, width = frame.shape[0] // factor, frame.shape[1] // factor
+    return cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
 
 
 def particle_color(ttl: float) -> tuple[int, int, int]:
@@ -59,6 +71,9 @@ class FrameRenderer:
         self._background: np.ndarray | None = None
         self._terrain_key: tuple | None = None
         self._polygons: dict[int, tuple] = {}  # id(body) -> (body, local polygons)
+        self._flags: list[tuple] = []  # the episode's flags: (pole foot, pole top, cloth polygon)
+        self._flag_boxes: list[tuple] = []  # the pixels each may touch: (lowest, highest) x, y
+        self._small_static: dict[int, np.ndarray] = {}  # factor -> the downsampled frame without what moves
 
     def background(self, env: LunarLander) -> np.ndarray:
         """Sky and ground of the current episode (cached while the terrain stays)."""
@@ -73,50 +88,146 @@ class FrameRenderer:
             self._background = frame
             self._terrain_key = key
             self._polygons.clear()  # a new episode has new bodies
+            self._flags = self._flag_shapes(env)
+            self._flag_boxes = [self._flag_box(flag) for flag in self._flags]
+            self._small_static.clear()
         return self._background
 
-    def _local_polygons(self, body) -> list[np.ndarray]:
-        """A body's fixture polygons in its own frame (constant: read from Box2D once per body)."""
+    def _local_polygons(self, body) -> tuple[list[np.ndarray], tuple, tuple]:
+        """A body's fixture polygons in its own frame, and its fill and outline colours (constant:
+        read from Box2D once per body)."""
         key = id(body)
         cached = self._polygons.get(key)
         if cached is None or cached[0] is not body:
-            cached = (body, [np.array(f.shape.vertices, dtype=np.float64) for f in body.fixtures])
+            polygons = [np.array(f.shape.vertices, dtype=np.float64) for f in body.fixtures]
+            cached = (body, (polygons, body.color1, body.color2))
             self._polygons[key] = cached
         return cached[1]
 
     @staticmethod
-    def _draw_flags(frame: np.ndarray, env: LunarLander) -> None:
+    def _flag_shapes(env: LunarLander) -> list[tuple[tuple[int, int], tuple[int, int], np.ndarray]]:
+        """Each flag's pole (end points, whole pixels) and cloth (fixed-point polygon)."""
+        shapes = []
         for x in (env.helipad_x1, env.helipad_x2):
             fx = x * PIXELS_PER_UNIT
             fy = (WORLD_H - env.helipad_y) * PIXELS_PER_UNIT
             top = fy - FLAG_POLE_PX
-            cv2.line(frame, (int(fx), int(fy)), (int(fx), int(top)), FLAG_POLE, 1)
-            flag = np.array([[fx, top], [fx, top + FLAG_H_PX], [fx + FLAG_W_PX, top + FLAG_H_PX / 2]])
-            cv2.fillPoly(frame, [np.rint(flag * _SUBPIXEL).astype(np.int32)], FLAG, cv2.LINE_AA, SUBPIXEL_BITS)
+            cloth = np.array([[fx, top], [fx, top + FLAG_H_PX], [fx + FLAG_W_PX, top + FLAG_H_PX / 2]])
+            shapes.append(((int(fx), int(fy)), (int(fx), int(top)), np.rint(cloth * _SUBPIXEL).astype(np.int32)))
+        return shapes
 
-    def __call__(self, env: LunarLander) -> np.ndarray:
-        """A new ``uint8`` array of shape :data:`FRAME_SHAPE` showing the env's current state."""
-        frame = self.background(env).copy()
-        if env.particles:  # one conversion for all particles: each Box2D attribute read is slow
-            centres = _to_pixels(np.array([p.position for p in env.particles]))
-            for (x, y), particle in zip(centres.tolist(), env.particles, strict=True):
-                colour = particle_color(particle.ttl)
-                cv2.circle(frame, (x, y), PARTICLE_RADIUS, colour, -1, cv2.LINE_AA, SUBPIXEL_BITS)
+    @staticmethod
+    def _flag_box(flag: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The pixels a flag of :meth:`_flag_shapes` may touch: its lowest and highest (x, y)."""
+        (px, py), (_, ty), cloth = flag
+        low = np.minimum(cloth.min(axis=0) >> SUBPIXEL_BITS, (px, ty)) - DRAW_MARGIN
+        high = np.maximum(cloth.max(axis=0) >> SUBPIXEL_BITS, (px, py)) + DRAW_MARGIN
+        return low, high
+
+    def _moving(self, env: LunarLander) -> tuple[list[tuple], list[tuple], np.ndarray | None]:
+        """What moves, in fixed-point pixels: the particles (centre, colour), the polygons of the
+        lander and its legs in drawing order (pixels, fill, outline), and all their points."""
+        polygons, points = [], []
         for body in env.drawlist:
-            local = self._local_polygons(body)
+            local, fill, outline = self._local_polygons(body)
             (x, y), angle = body.position, body.angle
             cos, sin = np.cos(angle), np.sin(angle)
             rotation = np.array([[cos, sin], [-sin, cos]])
             for polygon in local:
                 pixels = _to_pixels(polygon @ rotation + (x, y))
-                cv2.fillPoly(frame, [pixels], body.color1, cv2.LINE_AA, SUBPIXEL_BITS)
-                cv2.polylines(frame, [pixels], True, body.color2, 1, cv2.LINE_AA, SUBPIXEL_BITS)
-        self._draw_flags(frame, env)  # Gymnasium draws them over everything but the grid
+                polygons.append((pixels, fill, outline))
+                points.append(pixels)
+        particles = []
+        if env.particles:  # one conversion for all particles: each Box2D attribute read is slow
+            centres = _to_pixels(np.array([p.position for p in env.particles]))
+            particles = [(c, particle_color(p.ttl)) for c, p in zip(centres, env.particles, strict=True)]
+            points.append(centres)
+        return particles, polygons, np.concatenate(points) if points else None
+
+    def _draw(self, frame: np.ndarray, particles: list, polygons: list, origin: tuple[int, int] = (0, 0)) -> None:
+        """Draw what moves (from :meth:`_moving`), then the flags and the grid, over ``frame``: the
+        window of the full frame whose top left pixel is ``origin`` (whole-pixel shifts rasterize alike)."""
+        shift = np.array(origin, dtype=np.int32) << SUBPIXEL_BITS
+        for centre, colour in particles:
+            x, y = (centre - shift).tolist()
+            cv2.circle(frame, (x, y), PARTICLE_RADIUS, colour, -1, cv2.LINE_AA, SUBPIXEL_BITS)
+        for pixels, fill, outline in polygons:
+            cv2.fillPoly(frame, [pixels - shift], fill, cv2.LINE_AA, SUBPIXEL_BITS)
+            cv2.polylines(frame, [pixels - shift], True, outline, 1, cv2.LINE_AA, SUBPIXEL_BITS)
+        self._draw_static(frame, origin)  # Gymnasium draws the flags over everything but the grid
+
+    def _draw_static(self, frame: np.ndarray, origin: tuple[int, int] = (0, 0)) -> None:
+        """The flags and the grid (what stays within an episode, over the terrain), as :meth:`_draw`."""
+        ox, oy = origin
+        shift = np.array(origin, dtype=np.int32) << SUBPIXEL_BITS
+        for (px, py), (tx, ty), cloth in self._flags:
+            cv2.line(frame, (px - ox, py - oy), (tx - ox, ty - oy), FLAG_POLE, 1)
+            cv2.fillPoly(frame, [cloth - shift], FLAG, cv2.LINE_AA, SUBPIXEL_BITS)
         if self.grid:
+            height, width = frame.shape[:2]
             for column in range(1, len(COLUMNS)):
-                x = round(column * FRAME_W / len(COLUMNS))
-                frame[:, x] = GRID
+                x = round(column * FRAME_W / len(COLUMNS)) - ox
+                if 0 <= x < width:
+                    frame[:, x] = GRID
             for row in range(1, len(ROWS)):
-                y = round(row * FRAME_H / len(ROWS))
-                frame[y, :] = GRID
+                y = round(row * FRAME_H / len(ROWS)) - oy
+                if 0 <= y < height:
+                    frame[y, :] = GRID
+
+    def __call__(self, env: LunarLander) -> np.ndarray:
+        """A new ``uint8`` array of shape :data:`FRAME_SHAPE` showing the env's current state."""
+        frame = self.background(env).copy()
+        particles, polygons, _ = self._moving(env)
+        self._draw(frame, particles, polygons)
         return frame
+
+    def downsampled(self, env: LunarLander, factor: int) -> np.ndarray:
+        """The frame area-averaged ``factor`` times smaller, as the image encoder's first step does,
+        byte for byte (a test checks it), without drawing or averaging the whole frame.
+
+        Only the lander, its legs and the engine particles move within an episode. The rest of the
+        frame (sky, ground, flags, grid) is averaged once per episode; each call draws the moving
+        things into a window of whole ``factor`` x ``factor`` blocks around them, and replaces those
+        blocks only. Area averaging by a whole factor is the mean of each block, so the other blocks
+        are those of the full frame.
+        """
+        if factor == 1 or FRAME_H % factor or FRAME_W % factor:
+            return area_downsample(self(env), factor)
+        background = self.background(env)
+        small_static = self._small_static.get(factor)
+        if small_static is None:
+            static = background.copy()
+            self._draw_static(static)
+            small_static = self._small_static[factor] = area_downsample(static, factor)
+        small = small_static.copy()
+        particles, polygons, points = self._moving(env)
+        if points is None:
+            return small
+        # The window: whole blocks around what moves (with the margin its edges reach), inside the
+        # frame, so that where anything crosses the window's edge it crosses the frame's there too.
+        points = points >> SUBPIXEL_BITS
+        low, high = points.min(axis=0) - DRAW_MARGIN, points.max(axis=0) + DRAW_MARGIN
+        while True:
+            x0, y0 = max(int(low[0]), 0) // factor * factor, max(int(low[1]), 0) // factor * factor
+            x1 = min((int(high[0]) // factor + 1) * factor, FRAME_W)
+            y1 = min((int(high[1]) // factor + 1) * factor, FRAME_H)
+            # A flag blends with what is under it: the window holds the whole flag, or none of it.
+            reached = [
+                (f_low, f_high)
+                for f_low, f_high in self._flag_boxes
+                if f_low[0] < x1
+                and x0 <= f_high[0]
+                and f_low[1] < y1
+                and y0 <= f_high[1]
+                and ((f_low < low) | (f_high > high)).any()
+            ]
+            if not reached:
+                break
+            for f_low, f_high in reached:
+                low, high = np.minimum(low, f_low), np.maximum(high, f_high)
+        if x0 >= x1 or y0 >= y1:  # everything that moves is off screen
+            return small
+        window = background[y0:y1, x0:x1].copy()
+        self._draw(window, particles, polygons, (x0, y0))
+        small[y0 // factor : y1 // factor, x0 // factor : x1 // factor] = area_downsample(window, factor)
+        return small

@@ -27,11 +27,13 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     assert re.fullmatch(r"ddpg guided / sb3 ddpg plain: \d+\.\d\d", last[0])
     assert re.fullmatch(r"ppo guided / sb3 ppo plain: \d+\.\d\d", last[1])
     assert re.fullmatch(r"sac guided / sb3 sac plain: \d+\.\d\d", last[2])
-    parts = ["env step (physics, waypoints, reward)", "200x300 frame", "area downsampling to 50x75, to tensor"]
+    parts = ["env step (physics, waypoints, reward)", "frame drawn downsampled to 50x75", "to tensor"]
     parts += ["CNN forward", "text embedding (cache)", "28-dim observation"]
     costs = {name: float(rows[name].split("|")[2].replace(",", "")) for name in [*parts, "all"]}
     assert all(costs[part] >= 0 for part in parts) and costs["CNN forward"] > 0
     assert abs(sum(costs[part] for part in parts) - costs["all"]) <= len(parts)  # each row rounded
+    ceiling = re.search(r"a batch of 16 frames costs ([\d,]+) us a frame, .* the ratio would be (\d\.\d\d)\.", table)
+    assert ceiling and float(ceiling[1].replace(",", "")) > 0 and 0 < float(ceiling[2]) < 1
 
 
 def test_evaluate_benchmark_flies_both_ways_and_reports_the_ratio(tmp_path):

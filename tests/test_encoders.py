@@ -10,6 +10,7 @@ from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, che
 from pipeline.lexicon import default_lexicon
 from pipeline.params import parse_params
 from pipeline.regions import REGIONS
+from pipeline.render import area_downsample
 from pipeline.stages.embedding_report import best_threshold, embedding_metrics
 from pipeline.stages.train_encoders import encoder_config, pair_data, train
 
@@ -39,6 +40,18 @@ def test_batch_and_single_frame_embeddings_agree(model):
     batch = model.embed_frames(frames)
     single = np.concatenate([model.embed_frames(frames[i : i + 1]) for i in range(4)])
     np.testing.assert_allclose(batch, single, atol=1e-5)
+
+
+@pytest.mark.parametrize("batch", [1, 4])
+def test_downsampled_frames_embed_exactly_as_frames(model, batch):
+    """What guided observations embed (frames drawn downsampled) gives the numbers of the frames,
+    bit for bit, also from a view such as ``image[None]``: torch's kernel follows the strides (and
+    the batch size, hence one batch size per comparison)."""
+    frames = random_frames(batch)
+    images = np.stack([area_downsample(frame, model.config.downsample) for frame in frames])
+    expected = model.embed_frames(frames)
+    assert np.array_equal(model.embed_downsampled(images), expected)
+    assert np.array_equal(model.embed_downsampled(images[0][None]), model.embed_frames(frames[:1]))
 
 
 def test_nfc_and_nfd_of_a_telugu_phrase_get_one_embedding(model):

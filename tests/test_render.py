@@ -99,3 +99,54 @@ def test_the_comparison_sees_a_wrong_lander(change):
         env.lander.color1 = (230, 102, 128)
     _, blobs = differing_blobs(FrameRenderer(grid=False)(env), reference)
     assert blobs.sum() > 0
+
+
+def downsampled_flights(seed: int, steps: int):
+    """Every state of a flight of the noisy pilot (odd seeds) or of random throttles (even seeds,
+    which often leave the screen), with the env's frame and its downsampled frame."""
+    env = gym.make("GuidedLunarLander-v0", render_mode="rgb_array").unwrapped
+    env.reset(seed=seed)
+    pilot, rng = ScriptedPilot(noise=0.5, seed=seed), np.random.default_rng(seed)
+    for _ in range(steps):
+        action = pilot.act(env) if seed % 2 else rng.uniform(-1, 1, 2).astype(np.float32)
+        _, _, terminated, truncated, _ = env.step(action)
+        yield env
+        if terminated or truncated:
+            env.reset()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 5])
+def test_the_downsampled_frame_is_the_area_average_of_the_frame_byte_for_byte(seed):
+    """Drawing only the blocks around what moves gives the image encoder the very numbers that
+    averaging the whole frame gives: landings by the flags (odd seeds), flights off screen (even)."""
+    for env in downsampled_flights(seed, 400):
+        full = cv2.resize(env.render(), (75, 50), interpolation=cv2.INTER_AREA)
+        assert np.array_equal(env.render_downsampled(4), full)
+
+
+def test_a_downsampled_frame_sees_a_moved_lander_and_a_new_terrain():
+    env = flown_env(1, 60)
+    before = env.render_downsampled(4)
+    for body in env.drawlist:
+        body.position = (body.position[0] + 8 / PIXELS_PER_UNIT, body.position[1])
+    moved = env.render_downsampled(4)
+    assert not np.array_equal(moved, before)
+    assert np.array_equal(moved, cv2.resize(env.render(), (75, 50), interpolation=cv2.INTER_AREA))
+    env.reset(seed=99)  # another episode: other terrain, cached anew
+    assert np.array_equal(env.render_downsampled(4), cv2.resize(env.render(), (75, 50), interpolation=cv2.INTER_AREA))
+
+
+@pytest.mark.parametrize("factor", [1, 2, 7])
+def test_other_downsampling_factors_match_too(factor):
+    """Factors that do not divide the frame (7) take the whole frame, as the encoder would."""
+    for env in downsampled_flights(3, 60):
+        size = (300 // factor, 200 // factor)
+        expected = env.render() if factor == 1 else cv2.resize(env.render(), size, interpolation=cv2.INTER_AREA)
+        assert np.array_equal(env.render_downsampled(factor), expected)
+
+
+def test_downsampling_needs_a_render_mode():
+    env = gym.make("GuidedLunarLander-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="rgb_array"):
+        env.render_downsampled(4)

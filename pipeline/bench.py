@@ -216,10 +216,11 @@ def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
     env = gym.make("GuidedLunarLander-v0", render_mode="rgb_array")
     image_encoder = guidance.model.image
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    height, width, _ = guidance.image_shape()
     parts = [
         "env step (physics, waypoints, reward)",
         "text embedding (cache)",
-        f"frame drawn downsampled to {FRAME_H // guidance.downsample}x{FRAME_W // guidance.downsample}",
+        f"frame drawn downsampled to {height}x{width}",
         "to tensor",
         "CNN forward",
         "28-dim observation",

@@ -33,8 +33,9 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
-from pipeline.episodes import run_episode
+from pipeline.episodes import run_episodes
 from pipeline.errors import PipelineError
+from pipeline.evaluation import EPISODES_AT_ONCE, AgentPolicy
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
 from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
@@ -367,9 +368,12 @@ class GuidedEvalCallback(BaseCallback):
     dvclive ``Live`` (DVC plots) and to ``self.history``.
     """
 
-    def __init__(self, eval_env: gym.Env, eval_every: int, episodes: int, live=None) -> None:
+    def __init__(self, languages: Sequence[str], guidance: Guidance, eval_every: int, episodes: int, live=None) -> None:
         super().__init__()
-        self.eval_env = eval_env
+        # As the evaluate stage flies: up to EPISODES_AT_ONCE episodes side by side, one batch
+        # through the encoders and the policy (the curve only: training never reads it).
+        self.envs = [monitored_env(languages) for _ in range(min(episodes, EPISODES_AT_ONCE))]
+        self.guidance = guidance
         self.eval_every = eval_every
         self.episodes = episodes
         self.live = live
@@ -390,16 +394,12 @@ class GuidedEvalCallback(BaseCallback):
         return True
 
     def evaluate(self) -> dict:
-        paths = self.eval_env.unwrapped.paths
-        results = [
-            run_episode(
-                self.eval_env,
-                lambda obs: self.model.predict(obs, deterministic=True)[0],
-                seed=EVAL_SEED_OFFSET + self.num_timesteps + k,
-                instruction=paths[k % len(paths)],
-            )
+        paths = self.envs[0].unwrapped.paths
+        starts = [
+            {"seed": EVAL_SEED_OFFSET + self.num_timesteps + k, "instruction": paths[k % len(paths)]}
             for k in range(self.episodes)
         ]
+        results = [run.result() for run in run_episodes(self.envs, AgentPolicy(self.model, self.guidance), starts)]
         row = {
             "step": self.num_timesteps,
             "eval/mean_reward": float(np.mean([r.reward for r in results])),

@@ -430,10 +430,9 @@ def bench_evaluate(
     from pathlib import Path
 
     from pipeline.agents import load_agent, make_model, make_training_env, monitored_env
-    from pipeline.evaluation import AgentPolicy, curriculum_suites, fly_suites
+    from pipeline.evaluation import EPISODES_AT_ONCE, AgentPolicy, curriculum_suites, fly_suites
     from pipeline.guidance import Guidance
     from pipeline.machine import use_torch_threads
-    from pipeline.stages.evaluate import EPISODES_AT_ONCE
 
     use_torch_threads()
     params = load_params()

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -106,3 +107,46 @@ class EpisodeRun:
             crashed=info["reward_terms"]["crash"] < 0,
             trajectory=self.trajectory,
         )
+
+
+BatchPolicy = Callable[[Sequence[EpisodeRun]], np.ndarray]
+"""Actions for many episodes under way at once: one row per run, in the order of the runs."""
+
+
+def run_episodes(
+    envs: Sequence[gym.Env],
+    policy: BatchPolicy,
+    starts: Sequence[dict[str, Any]],
+    on_done: Callable[[], None] | None = None,
+) -> list[EpisodeRun]:
+    """Fly one episode per entry of ``starts`` (:class:`EpisodeRun`'s keyword arguments but the
+    env), as many at once as there are ``envs``: ``policy`` acts for all of them in one call (one
+    batch through the encoders and the agent's network). Which env flies which episode, and so the
+    batches, follow from the order of ``starts`` alone. Returns the finished runs in that order;
+    ``on_done()`` is called as each ends (a progress bar)."""
+    if not envs:
+        raise ValueError("run_episodes needs at least one env")
+    finished: list[EpisodeRun | None] = [None] * len(starts)
+    flying: dict[int, tuple[int, EpisodeRun]] = {}  # env index -> (index in starts, run)
+    waiting = iter(enumerate(starts))
+    while True:
+        for slot in range(len(envs)):
+            if slot in flying:
+                continue
+            job = next(waiting, None)
+            if job is None:
+                break
+            index, start = job
+            flying[slot] = (index, EpisodeRun(envs[slot], **start))
+        if not flying:
+            return finished
+        slots = sorted(flying)
+        actions = policy([flying[slot][1] for slot in slots])
+        for slot, action in zip(slots, actions, strict=True):
+            index, run = flying[slot]
+            run.step(action)
+            if run.done:
+                finished[index] = run
+                del flying[slot]
+                if on_done is not None:
+                    on_done()

@@ -36,7 +36,7 @@ Rates come with 95% Wilson score intervals over the episodes (``scipy.stats.bino
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -46,7 +46,7 @@ import pyarrow as pa
 from scipy.stats import binomtest
 from tqdm import tqdm
 
-from pipeline.episodes import EpisodeResult, EpisodeRun
+from pipeline.episodes import BatchPolicy, EpisodeResult, EpisodeRun, run_episodes
 from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.params import MAX_EPISODES_PER_PATH, GenerateParams
 from pipeline.regions import COLUMNS, REGIONS, grid_position
@@ -72,10 +72,12 @@ CONDITIONS = (AGENT, *ABLATIONS, PILOT)
 # text_shuffled shows each target as the region four places on in reading order (a derangement:
 # no region keeps its own text; bottom center, the pad, reads "top right").
 SHUFFLED_REGION = {region: REGIONS[(i + 4) % len(REGIONS)] for i, region in enumerate(REGIONS)}
+# Episodes flown side by side, their frames and observations one batch through the encoders and
+# the agent (2.7x the env steps/s of one at a time here: `bench evaluate`). Batching changes the
+# last float bits of the networks' outputs, and so, over hundreds of steps, some flights: a
+# constant, not a param.
+EPISODES_AT_ONCE = 16
 SLIP_STEPS = 40  # 0.8 s: off-path steps outside the leg's box that a faithful flight may string together
-# The actions, one row each, of several episodes under way (their envs and current observations).
-BatchPolicy = Callable[[Sequence[EpisodeRun]], np.ndarray]
-
 EPISODES_SCHEMA = pa.schema(
     [
         pa.field("suite", pa.string(), nullable=False),
@@ -250,50 +252,28 @@ def fly_suites(
     which env flies which episode, and so the batches, follow from that order alone."""
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}; valid: {', '.join(CONDITIONS)}")
-    if not envs:
-        raise ValueError("fly_suites needs at least one env")
     queue = [
         (name, number, entry, episode)
         for name, entries in suites.items()
         for number, entry in enumerate(entries, start=1)
         for episode in range(episodes)
     ]
-    records: list[EpisodeRecord | None] = [None] * len(queue)
-    flying: dict[int, tuple[int, EpisodeRun, PathKeeping]] = {}  # env index -> (queue index, run, keeping)
-    waiting = iter(enumerate(queue))
+    keepings = [PathKeeping(entry.path.regions) for _, _, entry, _ in queue]
+    starts = [
+        {
+            "seed": episode_seed(seed, number, episode),
+            "instruction": entry.path,
+            "record_trajectory": True,
+            "on_step": keeping,
+        }
+        for (_, number, entry, episode), keeping in zip(queue, keepings, strict=True)
+    ]
     with tqdm(total=len(queue), desc=f"evaluate {condition}", unit="ep") as bar:
-        while True:
-            for slot in range(len(envs)):
-                if slot in flying:
-                    continue
-                job = next(waiting, None)
-                if job is None:
-                    break
-                index, (_, number, entry, episode) = job
-                keeping = PathKeeping(entry.path.regions)
-                run = EpisodeRun(
-                    envs[slot],
-                    seed=episode_seed(seed, number, episode),
-                    instruction=entry.path,
-                    record_trajectory=True,
-                    on_step=keeping,
-                )
-                flying[slot] = (index, run, keeping)
-            if not flying:
-                break
-            slots = sorted(flying)
-            actions = policy([flying[slot][1] for slot in slots])
-            for slot, action in zip(slots, actions, strict=True):
-                index, run, keeping = flying[slot]
-                run.step(action)
-                if run.done:
-                    name, number, _, episode = queue[index]
-                    records[index] = EpisodeRecord(
-                        name, number, condition, episode, run.result(), keeping.off_path_steps, keeping.longest_stray
-                    )
-                    del flying[slot]
-                    bar.update()
-    return records
+        runs = run_episodes(envs, policy, starts, on_done=bar.update)
+    return [
+        EpisodeRecord(name, number, condition, episode, run.result(), keeping.off_path_steps, keeping.longest_stray)
+        for (name, number, _, episode), run, keeping in zip(queue, runs, keepings, strict=True)
+    ]
 
 
 def episodes_table(records: Sequence[EpisodeRecord]) -> pa.Table:

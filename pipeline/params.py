@@ -200,6 +200,9 @@ class TrainingParams(_Recorded):
     """Training reward only: near the pad, once it is the target, this many units of Gymnasium's
     landing shaping (speed, tilt, legs on the pad; 10: its weights) and of a term that grows while
     the landing holds (``pipeline.shaping``); 0: no such term."""
+    step_penalty: float = limits(0.0, default=1.0)
+    """Training reward only: each step the paper's reward pays -1 for (no progress, or off the path)
+    pays ``-step_penalty`` instead (``pipeline.shaping``); 1: the paper's."""
     shaping_form: str = limits(choices=SHAPING_FORMS, default="discounted")
     """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
     policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""

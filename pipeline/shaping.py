@@ -28,6 +28,10 @@ so that every step the lander stays down pays at once and a hop gives it all bac
 All three are chosen in ``params.yaml`` (``training.shaping``, ``training.landing_shaping``,
 ``training.touchdown_shaping``; 0, 0 and 0 keep the paper's reward) and apply to training only:
 evaluation, Monitor's episode rewards and every report use the paper's reward.
+
+Not a shaping term, and so not policy-keeping: ``training.step_penalty`` scales the paper's own -1
+for a step without progress or off the path (its ``progress`` term), so that training can weigh the
+paper reward's time and path costs against the shaping's pay for distance flown; 1 keeps them.
 """
 
 from __future__ import annotations
@@ -65,9 +69,11 @@ class Shaping:
     gamma: float = 1.0
     """The discount of the algorithm that trains on the shaped reward."""
     form: str = "discounted"
+    step_penalty: float = 1.0
+    """What a step the paper's reward pays -1 for (no progress, or off the path) costs in training."""
 
     def __post_init__(self) -> None:
-        for name in ("coef", "landing", "touchdown"):
+        for name in ("coef", "landing", "touchdown", "step_penalty"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, not {getattr(self, name)}")
         if not 0 < self.gamma <= 1:
@@ -78,7 +84,7 @@ class Shaping:
     @property
     def active(self) -> bool:
         """Whether any term is on (else the paper's reward is trained on as it is)."""
-        return self.coef > 0 or self.landing > 0 or self.touchdown > 0
+        return self.coef > 0 or self.landing > 0 or self.touchdown > 0 or self.step_penalty != 1.0
 
 
 class ProgressShaping(gym.Wrapper):
@@ -138,4 +144,5 @@ class ProgressShaping(gym.Wrapper):
         shaping = self.gamma * potential - self._potential
         self._potential = potential
         info["shaping"] = shaping
-        return observation, reward + shaping, terminated, truncated, info
+        penalty = (self.shaping.step_penalty - 1.0) * info["reward_terms"]["progress"]
+        return observation, reward + shaping + penalty, terminated, truncated, info

@@ -123,7 +123,7 @@ def test_each_algorithm_trains_saves_reloads_and_acts(name, backend, params, gui
     settings = in_backend(quick(params.algos[name]), name, backend)
     env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
     model = make_model(name, settings, env, seed=0)
-    evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=128, episodes=1)
+    evaluation = GuidedEvalCallback(["te"], guidance, eval_every=128, episodes=1)
     model.learn(256, callback=evaluation)
     assert model.num_timesteps >= 256
     assert evaluation.history and 0.0 <= evaluation.history[-1]["eval/success_rate"] <= 1.0
@@ -160,7 +160,7 @@ def train_with_checkpoints(name, settings, guidance, folder, total, stop_at=None
     env = make_training_env(["te"], settings.n_envs, guidance, seed=0)
     resumed = resume(folder, run, name, settings.backend, env, warmup)
     model = resumed.model if resumed else make_model(name, settings, env, seed=0, warmup=warmup)
-    evaluation = GuidedEvalCallback(make_guided_env(["te"], guidance), eval_every=64, episodes=1)
+    evaluation = GuidedEvalCallback(["te"], guidance, eval_every=64, episodes=1)
     diagnostics = TrainingDiagnostics(rows=resumed.diagnostics if resumed else None)
     diagnostics.attach(model)
     if resumed:

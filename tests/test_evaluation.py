@@ -7,7 +7,7 @@ import pytest
 
 import pipeline  # noqa: F401
 from pipeline.agents import make_guided_env, make_model, monitored_env
-from pipeline.episodes import EpisodeResult, EpisodeRun
+from pipeline.episodes import EpisodeResult, EpisodeRun, run_episodes
 from pipeline.evaluation import (
     ABLATIONS,
     HOLDOUT,
@@ -203,6 +203,22 @@ def test_flying_episodes_side_by_side_changes_no_flight():
     assert len(flown[0]) == 12 and len({(r["suite"], r["path_number"], r["episode"]) for r in flown[0]}) == 12
     with pytest.raises(ValueError, match="at least one env"):
         fly_suites([], pilot_policy, suites, 1, seed=0, condition="pilot")
+
+
+def test_episodes_flown_side_by_side_come_back_in_order_and_as_flown_alone():
+    # What the training curve's evaluation (GuidedEvalCallback) and fly_suites both fly on: more
+    # episodes than envs, each env taking the next episode as its own ends.
+    suite_paths = [entry.path for entry in suite("unseen_telugu")[:3]]
+    starts = [{"seed": 10 + k, "instruction": suite_paths[k % 3], "record_trajectory": True} for k in range(5)]
+    ended = []
+    runs = run_episodes(pilot_envs(2), pilot_policy, starts, on_done=lambda: ended.append(True))
+    assert len(runs) == len(ended) == 5 and all(run.done for run in runs)
+    alone = run_episodes(pilot_envs(1), pilot_policy, starts)
+    for start, run, one in zip(starts, runs, alone, strict=True):
+        assert run.seed == one.seed == start["seed"]
+        assert (run.reward, run.steps, run.trajectory) == (one.reward, one.steps, one.trajectory)
+    with pytest.raises(ValueError, match="at least one env"):
+        run_episodes([], pilot_policy, starts)
 
 
 def test_agent_evaluation_is_deterministic_for_a_seed(default_params_document, guidance):

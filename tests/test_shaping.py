@@ -250,3 +250,30 @@ def test_touchdown_term_telescopes_over_an_episode():
 def test_touchdown_coefficient_must_not_be_negative():
     with pytest.raises(ValueError, match="touchdown must be >= 0"):
         Shaping(touchdown=-1.0)
+
+
+@pytest.mark.parametrize("step_penalty", [0.0, 3.0])
+def test_step_penalty_scales_only_the_papers_steps_without_progress(step_penalty):
+    """Training only: each step the paper pays -1 for (no progress, off the path) pays -step_penalty;
+    the rest of the reward, the shaping term and the Monitor's paper reward are untouched."""
+    flights = {}
+    for penalty in (1.0, step_penalty):
+        env = monitored_env(["en"], Shaping(coef=10.0, gamma=0.99, step_penalty=penalty))
+        pilot, steps = ScriptedPilot(), []
+        env.reset(seed=0, options={"instruction": PATH})
+        while True:
+            _, reward, terminated, truncated, info = env.step(pilot.act(env.unwrapped))
+            steps.append((reward, info["shaping"], info["reward_terms"]))
+            if terminated or truncated:
+                break
+        assert info["episode"]["r"] == pytest.approx(sum(sum(t.values()) for _, _, t in steps), abs=1e-4)
+        flights[penalty] = steps
+    plain, scaled = flights[1.0], flights[step_penalty]
+    assert [t for _, _, t in plain] == [t for _, _, t in scaled]  # the same flight: the pilot reads the env
+    assert sum(t["progress"] < 0 for _, _, t in plain) > 10  # the pilot's flight has steps without progress
+    for (reward, shaping, terms), (scaled_reward, _, _) in zip(plain, scaled, strict=True):
+        assert reward == pytest.approx(sum(terms.values()) + shaping, abs=1e-9)
+        assert scaled_reward == pytest.approx(reward + (step_penalty - 1.0) * terms["progress"], abs=1e-9)
+    assert Shaping(step_penalty=2.0).active and not Shaping().active
+    with pytest.raises(ValueError, match="step_penalty"):
+        Shaping(step_penalty=-1.0)

@@ -178,15 +178,16 @@ def test_evaluation_writes_metrics_per_suite_and_every_episode(project, curricul
 
 
 def test_evaluation_records_do_not_depend_on_the_worker_processes(project, monkeypatch):
-    """The stage flies its conditions in parallel processes; one condition flown here, in this
-    process, gives the very episodes the stage wrote."""
+    """The stage flies each condition's paper and holdout suites in parallel processes; one condition
+    flown here, in this process, gives the very episodes the stage wrote, in the same order."""
     from pipeline.evaluation import episodes_table
     from pipeline.stages.evaluate import fly_condition
 
     monkeypatch.chdir(project)
     written = pd.read_parquet(project / "data/eval/telugu/episodes.parquet")
     for condition in ("agent", "text_shuffled"):
-        here = episodes_table(fly_condition("telugu", condition)).to_pandas()
+        here = episodes_table(fly_condition("telugu", condition, False) + fly_condition("telugu", condition, True))
+        here = here.to_pandas()
         there = written[written.condition == condition].reset_index(drop=True)
         assert len(here) == len(there) > 0
         pd.testing.assert_frame_equal(

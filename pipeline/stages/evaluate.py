@@ -33,6 +33,7 @@ from pipeline.evaluation import (
     ABLATIONS,
     ABLATIONS_DIR,
     AGENT,
+    EPISODES_AT_ONCE,
     EPISODES_SCHEMA,
     HOLDOUT,
     PILOT,
@@ -49,11 +50,6 @@ from pipeline.stages import outputs, run_stage
 from pipeline.suites import paper_average
 
 EPISODES_FILE = "episodes.parquet"
-# Episodes flown side by side, their frames and observations one batch through the encoders and
-# the agent (2.7x the env steps/s of one at a time here: `bench evaluate`). Batching changes the
-# last float bits of the networks' outputs, and so, over hundreds of steps, some flights: a
-# constant, not a param.
-EPISODES_AT_ONCE = 16
 
 
 def metrics_file(curriculum: str, condition: str):
@@ -71,15 +67,15 @@ def write_json(file, document: dict) -> None:
     file.write_text(json.dumps(document, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
 
 
-def fly_condition(curriculum: str, condition: str) -> list:
-    """Every episode of one condition (the agent, the pilot or an ablation) on the curriculum's suites."""
+def fly_condition(curriculum: str, condition: str, holdout: bool) -> list:
+    """Every episode of one condition (the agent, the pilot or an ablation) on the curriculum's paper
+    suites, or, with ``holdout``, on its holdout suite."""
     params = load_params()
     settings = params.evaluate
     languages = params.curricula[curriculum]
     suites = curriculum_suites(
         languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
     )
-    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
     if condition == PILOT:
         envs, policy = [gym.make("GuidedLunarLander-v0") for _ in range(EPISODES_AT_ONCE)], pilot_policy
     else:
@@ -89,8 +85,10 @@ def fly_condition(curriculum: str, condition: str) -> list:
     episodes = (settings.episodes, settings.holdout.episodes)
     if condition in ABLATIONS:
         episodes = (settings.ablation_episodes, min(settings.ablation_episodes, settings.holdout.episodes))
-    records = fly_suites(envs, policy, paper_suites, episodes[0], params.seed, condition)
-    return records + fly_suites(envs, policy, {HOLDOUT: suites[HOLDOUT]}, episodes[1], params.seed, condition)
+    if holdout:
+        return fly_suites(envs, policy, {HOLDOUT: suites[HOLDOUT]}, episodes[1], params.seed, condition)
+    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
+    return fly_suites(envs, policy, paper_suites, episodes[0], params.seed, condition)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -113,16 +111,20 @@ def main(argv: list[str] | None = None) -> None:
             shutil.rmtree(folder)
         folder.mkdir(parents=True)
 
-    # The five conditions are independent (every episode has its own seed): one process each, as
-    # many at once as there are cores, and the records are the same whatever the count.
+    # The five conditions, each on the paper suites and on the holdout suite, are ten independent
+    # jobs (every episode has its own seed, and each job's batches follow from its own episodes):
+    # as many processes at once as there are cores, and the records are the same whatever the count
+    # or the order. The holdout jobs, the largest, go first, so that the cores finish close together.
     conditions = (AGENT, PILOT, *ABLATIONS)
-    workers = min(len(conditions), os.cpu_count() or 1)
+    jobs = [(condition, holdout) for holdout in (True, False) for condition in conditions]
+    workers = min(len(jobs), os.cpu_count() or 1)
     if workers > 1:
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            flown = list(pool.map(fly_condition, [curriculum] * len(conditions), conditions))
+            flights = pool.map(fly_condition, [curriculum] * len(jobs), *zip(*jobs, strict=True))
+            flown = dict(zip(jobs, flights, strict=True))
     else:
-        flown = [fly_condition(curriculum, condition) for condition in conditions]
-    records = [episode for batch in flown for episode in batch]
+        flown = {job: fly_condition(curriculum, *job) for job in jobs}
+    records = [record for condition in conditions for holdout in (False, True) for record in flown[condition, holdout]]
     table = episodes_table(records)
     write_table(table, data / EPISODES_FILE, EPISODES_SCHEMA)
 

@@ -41,7 +41,6 @@ from pipeline.agents import (
     TrainingDiagnostics,
     clone_pilot,
     discount,
-    make_guided_env,
     make_model,
     make_training_env,
     pilot_cloning,
@@ -97,7 +96,12 @@ def main(argv: list[str] | None = None) -> None:
         holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
         generator = route_generator(params.generated[curriculum], holdout)
     shaping = Shaping(
-        training.shaping, training.landing_shaping, training.touchdown_shaping, gamma, training.shaping_form
+        training.shaping,
+        training.landing_shaping,
+        training.touchdown_shaping,
+        gamma,
+        training.shaping_form,
+        training.step_penalty,
     )
     away_start = params.away_starts.get(curriculum, 0.0)
     env = make_training_env(
@@ -112,6 +116,7 @@ def main(argv: list[str] | None = None) -> None:
         "landing_shaping": training.landing_shaping,
         # Recorded only when on, so that the records (and checkpoints) of runs without it stay as they were.
         **({"touchdown_shaping": training.touchdown_shaping} if training.touchdown_shaping else {}),
+        **({"step_penalty": training.step_penalty} if training.step_penalty != 1.0 else {}),
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,
@@ -141,9 +146,7 @@ def main(argv: list[str] | None = None) -> None:
         Live(str(report), **live_options) as live,
         Live(str(report / DIAGNOSTICS), **live_options) as diagnostics_live,
     ):
-        evaluation = GuidedEvalCallback(
-            make_guided_env(languages, guidance), training.eval_every, training.eval_episodes, live
-        )
+        evaluation = GuidedEvalCallback(languages, guidance, training.eval_every, training.eval_episodes, live)
         diagnostics = TrainingDiagnostics(diagnostics_live, resumed.diagnostics if resumed is not None else None)
         diagnostics.attach(model)
         if resumed is not None:

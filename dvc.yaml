@@ -144,10 +144,10 @@ stages:
       - reports/embeddings:
           cache: false
 
+  # One stage for the three curricula: they train at once, one process each (on two cores, 3 in
+  # about the wall time of 1.5 one after the other); `dvc repro` runs one stage at a time.
   train_agent:
-    matrix:
-      curriculum: [telugu, multi, generated]
-    cmd: python -m pipeline.stages.train_agent ${item.curriculum}
+    cmd: python -m pipeline.stages.train_agent
     deps:
       - pipeline/errors.py
       - pipeline/stages/__init__.py
@@ -176,15 +176,21 @@ stages:
     params:
       - seed
       - algo
-      - curricula.${item.curriculum}
+      - curricula
       - training
       - encoders.embedding_dim
       - evaluate.holdout.paths   # a generated curriculum never trains on a holdout route
       - evaluate.holdout.seed
       - ${algo}   # the selected algorithm's section only: `-S ppo.n_envs=8` leaves SAC agents up to date
     outs:
-      - models/agents/${item.curriculum}
-      - reports/training/${item.curriculum}:
+      - models/agents/telugu
+      - models/agents/multi
+      - models/agents/generated
+      - reports/training/telugu:
+          cache: false
+      - reports/training/multi:
+          cache: false
+      - reports/training/generated:
           cache: false
 
   evaluate:

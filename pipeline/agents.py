@@ -682,8 +682,8 @@ def agent_record(folder: Path) -> dict:
     model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
     if not model_file.exists() or not record_file.exists():
         raise AgentNotFoundError(
-            f"no trained agent in {folder} (it needs {MODEL_FILE} and {RECORD_FILE}); it is made by the "
-            f"'train_agent' stage: run `dvc repro train_agent@{folder.name}`"
+            f"no trained agent in {folder} (it needs {MODEL_FILE} and {RECORD_FILE}); it is made by the 'train_agent' "
+            f"stage: run `dvc repro train_agent` (or `python -m pipeline.stages.train_agent {folder.name}`)"
         )
     return json.loads(record_file.read_text())
 

@@ -58,7 +58,7 @@ def _fly(args: argparse.Namespace) -> int:
     if source is None:
         return _error(
             f"no {args.curriculum} agent: neither your own run's (models/agents/{args.curriculum}) nor a shipped "
-            f"one; `dvc repro train_agent@{args.curriculum}` makes it"
+            f"one; `dvc repro train_agent` makes it"
         )
     from pipeline.agents import load_agent
     from pipeline.flight import flight_images, fly, write_gif
@@ -66,9 +66,7 @@ def _fly(args: argparse.Namespace) -> int:
     try:
         model, record, guidance = load_agent(source.agent_dir, source.encoder_dir)
     except Exception as error:  # mismatched or damaged files: a set-up error, not a failed flight
-        return _error(
-            f"cannot load {source.describe()}: {error}; `dvc repro train_agent@{args.curriculum}` makes it anew"
-        )
+        return _error(f"cannot load {source.describe()}: {error}; `dvc repro train_agent` makes it anew")
     print(f"using {source.describe()}")
     print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
 

@@ -281,7 +281,7 @@ def project_folder(tmp_path, monkeypatch):
 def test_fly_without_a_trained_agent_names_the_stage(project_folder, capsys):
     assert main(["fly", "top center, middle center, bottom center", "--curriculum", "telugu"]) == 2
     err = capsys.readouterr().err
-    assert "dvc repro train_agent@telugu" in err and "Traceback" not in err
+    assert "dvc repro train_agent" in err and "Traceback" not in err
 
 
 def test_fly_with_a_damaged_agent_is_a_set_up_error(project_folder, capsys):
@@ -291,7 +291,7 @@ def test_fly_with_a_damaged_agent_is_a_set_up_error(project_folder, capsys):
     (agent / "agent.json").write_text("{truncated", encoding="utf-8")
     assert main(["fly", "top center, middle center, bottom center"]) == 2
     err = capsys.readouterr().err
-    assert "cannot load your own run's agent (models/agents/generated)" in err and "train_agent@generated" in err
+    assert "cannot load your own run's agent (models/agents/generated)" in err and "dvc repro train_agent" in err
 
 
 @pytest.mark.parametrize("curriculum", ["kannada", "../../etc", "/tmp/agent"])

@@ -152,7 +152,7 @@ def test_a_pair_table_the_pairs_stage_did_not_write_is_refused(collected, pair_t
 @pytest.mark.parametrize(
     ("stage", "args", "message"),
     [
-        ("train_agent", ["nosuch"], "train_agent: error: usage: train_agent <curriculum>"),
+        ("train_agent", ["nosuch"], "train_agent: error: usage: train_agent [<curriculum>]"),
         ("evaluate", [], "evaluate: error: usage: evaluate <curriculum>"),
     ],
 )

@@ -86,6 +86,6 @@ def test_ship_records_the_run_it_came_from_and_the_shipped_files(run_folder):
 def test_ship_without_a_trained_agent_names_the_stage_and_keeps_what_was_shipped(run_folder):
     ship(["telugu"])
     before = folder_md5s(SHIPPED)
-    with pytest.raises(FileNotFoundError, match=r"dvc repro train_agent@generated"):
+    with pytest.raises(FileNotFoundError, match=r"dvc repro train_agent"):
         ship(["telugu", "generated"])
     assert folder_md5s(SHIPPED) == before

@@ -30,9 +30,7 @@ STAGES = (
     "data_report",
     "train_encoders",
     "embedding_report",
-    "train_agent@telugu",
-    "train_agent@multi",
-    "train_agent@generated",
+    "train_agent",
     "evaluate@telugu",
     "evaluate@multi",
     "evaluate@generated",
@@ -66,8 +64,8 @@ def stage_env() -> dict:
     }
 
 
-def run(args: list[str], cwd: Path) -> str:
-    result = subprocess.run(args, cwd=cwd, env=stage_env(), capture_output=True, text=True)
+def run(args: list[str], cwd: Path, extra_env: dict[str, str] | None = None) -> str:
+    result = subprocess.run(args, cwd=cwd, env={**stage_env(), **(extra_env or {})}, capture_output=True, text=True)
     assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
     return result.stdout + result.stderr
 
@@ -296,11 +294,10 @@ def test_another_algorithms_settings_leave_the_agents_up_to_date(project, tiny_p
     changed = with_overrides(tiny_params_document, {"ppo": {"n_envs": 3}, "ddpg": {"action_noise_sigma": 0.2}})
     (project / "params.yaml").write_text(yaml.safe_dump(changed, allow_unicode=True), encoding="utf-8")
     try:
-        agents = ("train_agent@telugu", "train_agent@multi", "train_agent@generated")
-        assert "up to date" in dvc("status", *agents, cwd=project)
+        assert "up to date" in dvc("status", "train_agent", cwd=project)
         sac = with_overrides(tiny_params_document, {"sac": {"n_envs": 1}})
         (project / "params.yaml").write_text(yaml.safe_dump(sac, allow_unicode=True), encoding="utf-8")
-        assert "modified:           sac" in dvc("status", "train_agent@telugu", cwd=project)
+        assert "modified:           sac" in dvc("status", "train_agent", cwd=project)
     finally:
         (project / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
 
@@ -312,7 +309,7 @@ def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project, tiny_pa
     for algo, backend in (("ppo", "sb3"), ("ddpg", "sbx")):
         overrides = ["-S", f"algo={algo}", "-S", f"{algo}.backend={backend}", "-S", "training.pilot_steps=120"]
         output = dvc("exp", "run", *overrides, cwd=project)
-        assert all(f"Running stage 'train_agent@{c}'" in output for c in ("telugu", "multi", "generated"))
+        assert "Running stage 'train_agent'" in output
         assert "Running stage 'train_encoders'" not in output and "Running stage 'collect'" not in output
         assert ("cloned the scripted pilot into ppo (120 steps)" in output) == (algo == "ppo")
         for curriculum in ("telugu", "multi", "generated"):
@@ -336,6 +333,25 @@ def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:
         for path in sorted((project / "reports/training" / curriculum / "plots/metrics").rglob("*.tsv"))
     }
     return policy_parameters(model), record["final_evaluation"], curves
+
+
+def test_curricula_trained_at_once_are_those_trained_alone(project, tmp_path, tiny_params_document):
+    """The stage trains its curricula at once, one process each; a curriculum trained alone, and
+    all of them one after the other (GUIDED_LANDER_JOBS=1), come out the same, array for array."""
+    copy = tmp_path / "project"
+    shutil.copytree(project, copy, symlinks=True)
+    (copy / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
+    output = run([sys.executable, "-m", "pipeline.stages.train_agent"], copy)
+    assert all(f"train_agent {c}" in output for c in ("telugu", "multi", "generated"))  # a bar each
+    at_once = {c: training_outcome(copy, c) for c in ("telugu", "generated")}
+    run([sys.executable, "-m", "pipeline.stages.train_agent", "telugu"], copy)
+    alone = {"telugu": training_outcome(copy, "telugu")}
+    run([sys.executable, "-m", "pipeline.stages.train_agent"], copy, extra_env={"GUIDED_LANDER_JOBS": "1"})
+    alone["generated"] = training_outcome(copy, "generated")
+    for curriculum, (parameters, final, curves) in at_once.items():
+        assert final == alone[curriculum][1] and curves == alone[curriculum][2], curriculum
+        for mine, theirs in zip(parameters, alone[curriculum][0], strict=True):
+            np.testing.assert_array_equal(mine, theirs)
 
 
 def test_a_training_killed_part_way_resumes_and_ends_as_if_never_stopped(project, tmp_path):

@@ -16,7 +16,7 @@ def run_stage(main: Callable[[], None]) -> None:
     2: the message says what to fix, a traceback would only bury it."""
     spec = main.__globals__.get("__spec__")  # run with -m, the module is __main__, its spec the stage's
     stage = (spec.name if spec is not None else main.__module__).rsplit(".", 1)[-1]
-    # Its DVC name (``train_agent@telugu``), for the record of the params it reads (pipeline.params);
+    # Its DVC name (``evaluate@telugu``), for the record of the params it reads (pipeline.params);
     # an environment variable, so that the processes it starts inherit it.
     os.environ[STAGE_VARIABLE] = "@".join([stage, *sys.argv[1:2]])
     try:

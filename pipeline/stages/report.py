@@ -231,7 +231,7 @@ def main() -> None:
         headline += rows
         sections += section
         curves[curriculum] = training_curves(curriculum)
-        records[curriculum] = read_json(outputs.AGENTS / curriculum / "agent.json", f"train_agent@{curriculum}")
+        records[curriculum] = read_json(outputs.AGENTS / curriculum / "agent.json", "train_agent")
     plot_training(curves, figures / "training.png")
 
     curve_lines = [

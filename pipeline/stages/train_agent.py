@@ -1,6 +1,10 @@
-"""Stage ``train_agent`` (a DVC matrix over the curricula): train the ``algo`` agent on guided observations.
+"""Stage ``train_agent``: train the ``algo`` agent of each curriculum on guided observations.
 
-``python -m pipeline.stages.train_agent <curriculum>``. Outputs:
+``python -m pipeline.stages.train_agent`` trains every curriculum of ``params.yaml``, all at once,
+one process each (``$GUIDED_LANDER_JOBS`` at a time if set: ``1`` trains them one after the other),
+with a progress bar each; ``python -m pipeline.stages.train_agent <curriculum>`` trains one. Each
+training is one process on one thread whatever the others do, so its result is the same either way
+(a test checks it). Outputs, per curriculum:
 
 * ``models/agents/<curriculum>/``: ``model.zip`` (the final SB3 model) and ``agent.json`` (what
   made it: algo, settings, encoder checksum, steps, wall time, machine);
@@ -22,16 +26,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import os
 import shutil
 import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+from queue import Empty
 
 import torch
 from dvclive import Live
-from stable_baselines3.common.callbacks import CallbackList
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from tqdm import tqdm
 
 from pipeline.agents import (
     MODEL_FILE,
@@ -47,14 +54,17 @@ from pipeline.agents import (
     pilot_warmup,
     resume,
 )
+from pipeline.errors import PipelineError
 from pipeline.evaluation import route_generator
 from pipeline.guidance import Guidance
 from pipeline.machine import machine_description, use_torch_threads
-from pipeline.params import PARAMS_FILE, ParamsError, load_params
+from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
 from pipeline.shaping import Shaping
 from pipeline.stages import outputs, run_stage
 
 CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
+JOBS_VARIABLE = "GUIDED_LANDER_JOBS"  # how many curricula train at once (default: all of them)
+PROGRESS_EVERY = 1000  # env steps between a training process's reports to the progress bars
 DIAGNOSTICS = "diagnostics"  # under the report folder: SB3's own training diagnostics (dvclive)
 
 
@@ -68,19 +78,94 @@ def checkpoint_folder(default: Path, curriculum: str, run: dict) -> Path:
     return Path(shared).expanduser() / f"{curriculum}-{digest}"
 
 
+def training_jobs(curricula: int) -> int:
+    """How many curricula train at once: ``$GUIDED_LANDER_JOBS``, or all of them."""
+    value = os.environ.get(JOBS_VARIABLE, "").strip()
+    if not value:
+        return curricula
+    if not value.isdigit() or int(value) < 1:
+        raise PipelineError(f"{JOBS_VARIABLE} must be a whole number of processes, at least 1, not {value!r}")
+    return min(int(value), curricula)
+
+
+class ProgressReport(BaseCallback):
+    """Sends ``(curriculum, env steps)`` to the stage's process, which draws the progress bars, every
+    :data:`PROGRESS_EVERY` env steps."""
+
+    def __init__(self, queue, curriculum: str) -> None:
+        super().__init__()
+        self.queue, self.curriculum = queue, curriculum
+        self._next = 0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self._next:
+            self.queue.put((self.curriculum, self.num_timesteps))
+            self._next = self.num_timesteps + PROGRESS_EVERY
+        return True
+
+
+def check_settings(params: Params) -> None:
+    """Refuse the settings that can be refused, for every curriculum, before any work and before
+    anything is deleted (the same checks ``train`` makes)."""
+    settings, training = params.algos[params.algo], params.training
+    pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
+    pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
+    Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
+    holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
+    for generate in params.generated.values():
+        route_generator(generate, holdout)
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     params = load_params()
-    if len(argv) != 1 or argv[0] not in params.curricula:
-        raise ParamsError(f"usage: train_agent <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
-    curriculum = argv[0]
+    if len(argv) > 1 or any(name not in params.curricula for name in argv):
+        raise ParamsError(
+            f"usage: train_agent [<curriculum>]; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}"
+        )
+    curricula = list(argv or params.curricula)
+    check_settings(params)
+    jobs = training_jobs(len(curricula))
+    if jobs == 1:
+        for curriculum in curricula:
+            train(curriculum)
+        return
+    settings = params.algos[params.algo]
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch and JAX thread each
+    with context.Manager() as manager, context.Pool(jobs) as pool:  # leaving the block ends the workers
+        queue = manager.Queue()
+        runs = {curriculum: pool.apply_async(train, (curriculum, queue)) for curriculum in curricula}
+        bars = {
+            name: tqdm(total=settings.steps[name], desc=f"train_agent {name}", unit="step", position=i)
+            for i, name in enumerate(curricula)
+        }
+        try:
+            while not all(run.ready() for run in runs.values()):
+                try:
+                    curriculum, step = queue.get(timeout=1.0)
+                    bars[curriculum].update(step - bars[curriculum].n)
+                except Empty:
+                    pass
+                for run in runs.values():
+                    if run.ready() and not run.successful():
+                        run.get()  # raises the training's error; the others are stopped with the pool
+        finally:
+            for bar in bars.values():
+                bar.close()
+        for run in runs.values():
+            run.get()
+
+
+def train(curriculum: str, progress=None) -> None:
+    """Train ``curriculum``'s agent (module docstring); with ``progress`` (a queue), report its steps
+    there instead of drawing SB3's progress bar."""
+    params = load_params()
     use_torch_threads()
     settings = params.algos[params.algo]
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]
     training = params.training
     gamma = discount(params.algo, settings)
-    # Settings that can be refused come before any work and before anything is deleted.
     warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
     cloning = pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
     guidance = Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
@@ -159,11 +244,12 @@ def main(argv: list[str] | None = None) -> None:
             random_state=resumed.random_state if resumed is not None else None,
             diagnostics=diagnostics.rows,
         )
+        callbacks = [evaluation, checkpoint] + ([ProgressReport(progress, curriculum)] if progress else [])
         model.learn(
             total_timesteps=max(steps - done_before, 0),
-            callback=CallbackList([evaluation, checkpoint]),
+            callback=CallbackList(callbacks),
             reset_num_timesteps=False,
-            progress_bar=True,
+            progress_bar=progress is None,
         )
         model.dump_logs()  # SB3's diagnostics at the final step: every training has some
         final = evaluation.evaluate()  # the saved model's; logged last, so dvclive's summary

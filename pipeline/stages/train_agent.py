@@ -104,16 +104,27 @@ class ProgressReport(BaseCallback):
         return True
 
 
-def check_settings(params: Params) -> None:
-    """Refuse the settings that can be refused, for every curriculum, before any work and before
-    anything is deleted (the same checks ``train`` makes)."""
+def training_inputs(params: Params) -> tuple:
+    """``(warmup, cloning, guidance)`` of the params' algorithm, each refusing settings it cannot take."""
     settings, training = params.algos[params.algo], params.training
-    pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
-    pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
-    Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
-    holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
-    for generate in params.generated.values():
-        route_generator(generate, holdout)
+    warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
+    cloning = pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
+    return warmup, cloning, Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
+
+
+def curriculum_generator(params: Params, curriculum: str):
+    """The route generator of a generated curriculum (never a holdout route), else None."""
+    if curriculum not in params.generated:
+        return None
+    return route_generator(params.generated[curriculum], (params.evaluate.holdout.paths, params.evaluate.holdout.seed))
+
+
+def check_settings(params: Params, curricula: list[str]) -> None:
+    """Refuse the settings that can be refused, for every curriculum, before any work and before
+    anything is deleted (what ``train`` builds from them)."""
+    training_inputs(params)
+    for curriculum in curricula:
+        curriculum_generator(params, curriculum)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -124,7 +135,7 @@ def main(argv: list[str] | None = None) -> None:
             f"usage: train_agent [<curriculum>]; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}"
         )
     curricula = list(argv or params.curricula)
-    check_settings(params)
+    check_settings(params, curricula)
     jobs = training_jobs(len(curricula))
     if jobs == 1:
         for curriculum in curricula:
@@ -166,9 +177,8 @@ def train(curriculum: str, progress=None) -> None:
     languages = params.curricula[curriculum]
     training = params.training
     gamma = discount(params.algo, settings)
-    warmup = pilot_warmup(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
-    cloning = pilot_cloning(params.algo, settings.backend, training.pilot_steps, training.pilot_noise, params.seed)
-    guidance = Guidance(outputs.ENCODERS, expected_embedding_dim=params.encoders.embedding_dim)
+    warmup, cloning, guidance = training_inputs(params)
+    generator = curriculum_generator(params, curriculum)
 
     out, report, checkpoints = outputs.agent_dirs(curriculum)
     for folder in (out, report):
@@ -176,10 +186,6 @@ def train(curriculum: str, progress=None) -> None:
             shutil.rmtree(folder)
     out.mkdir(parents=True)
 
-    generator = None
-    if curriculum in params.generated:
-        holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
-        generator = route_generator(params.generated[curriculum], holdout)
     shaping = Shaping(
         training.shaping,
         training.landing_shaping,

@@ -154,6 +154,7 @@ stages:
       - pipeline/stages/train_agent.py
       - pipeline/stages/outputs.py
       - pipeline/agents.py
+      - pipeline/workers.py
       - pipeline/evaluation.py
       - pipeline/pilot.py
       - pipeline/shaping.py
@@ -205,6 +206,7 @@ stages:
       - pipeline/evaluation.py
       - pipeline/routes.py
       - pipeline/agents.py
+      - pipeline/workers.py
       - pipeline/machine.py
       - pipeline/shaping.py
       - pipeline/guidance.py
@@ -247,6 +249,7 @@ stages:
       - pipeline/evaluation.py
       - pipeline/routes.py
       - pipeline/agents.py
+      - pipeline/workers.py
       - pipeline/machine.py
       - pipeline/shaping.py
       - pipeline/guidance.py

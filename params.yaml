@@ -86,6 +86,7 @@ sac:
 ppo:
   steps: {telugu: 500000, multi: 500000, generated: 500000}
   n_envs: 16
+  workers: 2                # processes that step the envs, 8 each, and embed their frames: off the learner's core
   backend: sb3
   net_arch: [64, 64]
   hyperparameters:

@@ -42,6 +42,7 @@ from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsErro
 from pipeline.pilot import ScriptedPilot
 from pipeline.routes import RouteGenerator
 from pipeline.shaping import ProgressShaping, Shaping
+from pipeline.workers import WorkerVecEnv, shares
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"sac": SAC, "ppo": PPO, "ddpg": DDPG}
 assert tuple(ALGORITHMS) == ALGOS
@@ -83,8 +84,7 @@ def piloted(cls: type[BaseAlgorithm]) -> type[BaseAlgorithm]:
             if self.pilot is None or self.num_timesteps >= self.pilot_steps:
                 return super()._sample_action(learning_starts, action_noise, n_envs)
             # The pilot reads each env's physics; after an episode's end the env has already been reset.
-            landers = self.get_env().get_attr("unwrapped")
-            action = np.array([self.pilot.act(lander) for lander in landers])
+            action = np.array([self.pilot.finish(*steering) for steering in self.get_env().pilot_steering()])
             return action, self.policy.scale_action(action)
 
         def _excluded_save_params(self) -> list[str]:
@@ -173,10 +173,10 @@ def clone_pilot(model: BaseAlgorithm, cloning: PilotCloning, gamma: float) -> di
     observations, labels, rewards, dones, landed = [], [], [], [], []
     observation = env.reset()
     for _ in range(-(-cloning.steps // env.num_envs)):
-        landers = env.get_attr("unwrapped")
+        steering = env.pilot_steering()
         observations.append(observation)
-        labels.append([labelling.act(lander) for lander in landers])
-        observation, reward, done, infos = env.step(np.array([flying.act(lander) for lander in landers]))
+        labels.append([labelling.finish(*s) for s in steering])
+        observation, reward, done, infos = env.step(np.array([flying.finish(*s) for s in steering]))
         rewards.append(reward)
         dones.append(done)
         landed += [info.get("is_success", False) for info, ended in zip(infos, done, strict=True) if ended]
@@ -313,8 +313,25 @@ def make_training_env(
     generator: RouteGenerator | None = None,
     part_way: float = 0.0,
     away_start: float = 0.0,
-) -> GuidanceVecEnv:
-    """``n_envs`` envs in one process; their frames are embedded in one batch per step."""
+    workers: int = 1,
+) -> GuidanceVecEnv | WorkerVecEnv:
+    """``n_envs`` envs; their frames are embedded in one batch per step. With ``workers`` > 1 they
+    step in that many processes (``pipeline.workers``), each embedding its share's frames."""
+    if workers > 1:
+        encoder_dir = guidance.encoder_dir
+
+        def maker(first: int, count: int):
+            def make_share() -> GuidanceVecEnv:
+                use_torch_threads()  # a worker is a fresh interpreter
+                return make_training_env(
+                    languages, count, Guidance(encoder_dir), seed + first, shaping, generator, part_way, away_start
+                )
+
+            return make_share
+
+        venv = WorkerVecEnv([maker(share.start, len(share)) for share in shares(n_envs, workers)])
+        venv.seed(seed)
+        return venv
 
     def make() -> gym.Env:
         env = monitored_env(languages, shaping, generator, part_way, away_start)

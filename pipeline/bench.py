@@ -345,13 +345,24 @@ def bench_agents(
     ppo_plain = make_model(
         "ppo", in_backend(ppo_settings, "ppo", "sb3"), make_vec_env("LunarLanderContinuous-v3", ppo_envs, seed=0), 0
     )
-    ppo_guided = make_model("ppo", ppo_settings, make_training_env(languages, ppo_envs, guidance, 0), 0)
-    for model in (ppo_plain, ppo_guided):
+    # Guided: in the learner's process, and (the params' `workers`, if more) in env worker processes.
+    ppo_workers = sorted({1, ppo_settings.workers})
+    ppo_where = {w: "in the learner's process" if w == 1 else f"in {w} env worker processes" for w in ppo_workers}
+    ppo_models = {"plain": ppo_plain}
+    for workers in ppo_workers:
+        env = make_training_env(languages, ppo_envs, guidance, 0, workers=workers)
+        ppo_models[workers] = make_model("ppo", replace(ppo_settings, workers=workers), env, 0)
+    for model in ppo_models.values():
         model.learn(rollout)
-    ppo = measure({"plain": _learner_stepper(ppo_plain), "guided": _learner_stepper(ppo_guided)}, 2 * rollout, rounds)
+    ppo = measure({name: _learner_stepper(model) for name, model in ppo_models.items()}, 2 * rollout, rounds)
+    for name, model in ppo_models.items():
+        if name != "plain":
+            model.get_env().close()
 
-    # PPO's ceiling with this CNN: a guided step costs at least a plain one plus the CNN's share.
-    images = np.stack([guidance.image(env) for env in ppo_guided.get_env().get_attr("unwrapped")])
+    # PPO's ceiling in one process with this CNN: a guided step costs at least a plain one plus the CNN's share.
+    in_process = make_training_env(languages, ppo_envs, guidance, 0)
+    in_process.reset()
+    images = np.stack([guidance.image(env) for env in in_process.get_attr("unwrapped")])
     cnn = seconds_per_call(lambda: guidance.model.embed_downsampled(images), 100) / ppo_envs
     ppo_ceiling = (1 / ppo["plain"]) / (1 / ppo["plain"] + cnn)
 
@@ -395,11 +406,15 @@ def bench_agents(
         "| PPO | env steps/s | ratio |",
         "|---|---:|---:|",
         f"| sb3, LunarLanderContinuous-v3 | {ppo['plain']:,.0f} | 1.00 |",
-        f"| {ppo_settings.backend}, guided observations (batched CNN) | {ppo['guided']:,.0f} | "
-        f"{ppo['guided'] / ppo['plain']:.2f} |",
+        *(
+            f"| {ppo_settings.backend}, guided observations (batched CNN), {where} | "
+            f"{ppo[workers]:,.0f} | {ppo[workers] / ppo['plain']:.2f} |"
+            for workers, where in ppo_where.items()
+        ),
         "",
-        f"PPO's ceiling with this CNN: a batch of {ppo_envs} frames costs {cnn * 1e6:,.0f} us a frame, so with "
-        f"every other part of a guided step as cheap as a plain step the ratio would be {ppo_ceiling:.2f}.",
+        f"PPO's ceiling in one process with this CNN: a batch of {ppo_envs} frames costs {cnn * 1e6:,.0f} us a "
+        f"frame, so with every other part of a guided step as cheap as a plain step the ratio would be "
+        f"{ppo_ceiling:.2f}. Configured: `ppo.workers` {ppo_settings.workers}.",
         "",
         f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
         "|---|---:|",
@@ -408,7 +423,7 @@ def bench_agents(
         f"| a plain LunarLanderContinuous-v3 step, for comparison | {1e6 / plain:,.0f} |",
         "",
         f"ddpg guided / sb3 ddpg plain: {ratios['ddpg']:.2f}",
-        f"ppo guided / sb3 ppo plain: {ppo['guided'] / ppo['plain']:.2f}",
+        f"ppo guided / sb3 ppo plain: {ppo[ppo_settings.workers] / ppo['plain']:.2f}",
         f"sac guided / sb3 sac plain: {ratios['sac']:.2f}",
     ]
     return "\n".join(lines)

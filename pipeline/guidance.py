@@ -29,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from pipeline.encoders import BimodalEncoder, checksum
 from pipeline.errors import PipelineError
 from pipeline.lexicon import Lexicon, default_lexicon
+from pipeline.pilot import steer
 from pipeline.regions import REGIONS
 from pipeline.render import FRAME_SHAPE
 
@@ -167,6 +168,11 @@ class GuidanceVecEnv(VecEnvWrapper):
 
     def reset(self) -> np.ndarray:
         return self._observe(self.venv.reset())
+
+    def pilot_steering(self) -> list[tuple[np.ndarray, float]]:
+        """The scripted pilot's :func:`~pipeline.pilot.steer` in every env: what
+        :meth:`ScriptedPilot.finish <pipeline.pilot.ScriptedPilot.finish>` turns into its actions."""
+        return [steer(lander) for lander in self.venv.get_attr("unwrapped")]
 
     def step_wait(self):
         observation, rewards, dones, infos = self.venv.step_wait()

@@ -181,6 +181,8 @@ class AlgoParams(_Recorded):
     """Ornstein-Uhlenbeck action noise (DDPG, as in the paper); None: the algorithm's default."""
     backend: str = "sb3"
     """Which implementation trains it: ``sb3`` (Stable-Baselines3) or ``sbx`` (SBX, JAX)."""
+    workers: int = 1
+    """Processes that step the ``n_envs`` envs, each a share (``pipeline.workers``); 1: the learner's own."""
 
 
 @dataclass(frozen=True)
@@ -492,7 +494,7 @@ HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
 
 
 def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
-    keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma", "backend")
+    keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma", "backend", "workers")
     section = _Section(document, name, keys)
     steps = _Section({f"{name}.steps": section.get("steps")}, f"{name}.steps", curricula)
     hyperparameters = section.get("hyperparameters")
@@ -521,13 +523,16 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
     sigma = section.values.get("action_noise_sigma")
+    n_envs = section.integer("n_envs", 1)
+    workers = section.integer("workers", 1, n_envs) if "workers" in section.values else 1
     return AlgoParams(
         steps={c: steps.integer(c, 1) for c in curricula},
-        n_envs=section.integer("n_envs", 1),
+        n_envs=n_envs,
         net_arch=tuple(net_arch),
         hyperparameters=dict(hyperparameters),
         action_noise_sigma=None if sigma is None else section.number("action_noise_sigma"),
         backend=backend,
+        workers=workers,
     )
 
 

@@ -51,51 +51,63 @@ class ScriptedPilot:
         unwrapped = env.unwrapped
         return lambda _observation: self.act(unwrapped)
 
-    def aim_point(self, env: GuidedLunarLander) -> tuple[float, float, bool]:
-        """Where to fly now, and whether this is the final descent onto the pad."""
-        progress = env.progress
-        x = env.lander.position[0]
-        if progress.ready_to_land:
-            if abs(x - PAD_X) < ALIGN_TOLERANCE:
-                return PAD_X, LANDED_Y, True
-            return PAD_X, max(LANDED_Y + HOVER_ABOVE_PAD, terrain_height(env, x, PAD_X) + TERRAIN_CLEARANCE), False
-        cx, cy = region_center(progress.target.region)
-        x_min, x_max, y_min, y_max = region_bounds(progress.target.region)
-        safe_y = terrain_height(env, x, cx) + TERRAIN_CLEARANCE
-        inset = REGION_INSET * (y_max - y_min)
-        return cx, min(max(cy, safe_y), y_max - inset), False
-
     def act(self, env: GuidedLunarLander) -> np.ndarray:
         """The action for the env's current state (float32, shape (2,))."""
-        lander = env.lander
-        x, y = lander.position
-        vx, vy = lander.linearVelocity
-        angle, angular_velocity = lander.angle, lander.angularVelocity
-        aim_x, aim_y, descending = self.aim_point(env)
+        return self.finish(*steer(env))
 
-        want_vx = float(np.clip(POSITION_GAIN * (aim_x - x), -MAX_SPEED_X, MAX_SPEED_X))
-        if descending:
-            want_vy = -(DESCENT_SPEED + DESCENT_RATE * max(0.0, y - LANDED_Y))
-            want_vy = max(want_vy, -MAX_SPEED_Y)
-        else:
-            want_vy = float(np.clip(POSITION_GAIN * (aim_y - y), -MAX_SPEED_Y, MAX_SPEED_Y))
-        accel_x = VELOCITY_GAIN * (want_vx - vx)
-        accel_y = VELOCITY_GAIN * (want_vy - vy) + GRAVITY
-        want_angle = float(np.clip(math.atan2(-accel_x, max(accel_y, 1.0)), -MAX_TILT, MAX_TILT))
-        thrust = max(accel_y, 0.0) / max(math.cos(angle), 0.3)
-
-        if env.legs[0].ground_contact or env.legs[1].ground_contact:
-            # On touchdown keep level and only brake a fall that would compress the legs to the body.
-            want_angle = 0.0
-            thrust = VELOCITY_GAIN * max(0.0, -vy - TOUCHDOWN_SPEED) + GRAVITY if vy < -TOUCHDOWN_SPEED else 0.0
-        main = thrust / MAIN_ENGINE_ACCEL  # share of full power
-        main_action = -1.0 if main < 0.25 else 2.0 * max(main, 0.5) - 1.0 + 1e-3
-        side_action = -ANGLE_GAIN * (want_angle - angle) + ANGULAR_VELOCITY_GAIN * angular_velocity * 0.4
-        action = np.array([main_action, side_action], dtype=np.float64)
-        if self.noise:  # fading out near the ground, where a kick would crash the lander
-            fade = min(1.0, max(0.0, y - LANDED_Y) / NOISE_FADE_HEIGHT)
-            action += self.rng.normal(0.0, self.noise * fade, size=2)
+    def finish(self, action: np.ndarray, noise_scale: float) -> np.ndarray:
+        """:func:`steer`'s action with this pilot's noise, scaled by ``noise_scale``, clipped to the
+        action space (float32): split from :meth:`act` so that envs in other processes steer and
+        the one generator here draws the noise, in the same order."""
+        if self.noise:
+            action = action + self.rng.normal(0.0, self.noise * noise_scale, size=2)
         return np.clip(action, -1.0, 1.0).astype(np.float32)
+
+
+def steer(env: GuidedLunarLander) -> tuple[np.ndarray, float]:
+    """The pilot's noise-free action for the env's current state (float64, unclipped) and the scale
+    of its noise there (1 in the air, fading to 0 near the ground, where a kick would crash it)."""
+    lander = env.lander
+    x, y = lander.position
+    vx, vy = lander.linearVelocity
+    angle, angular_velocity = lander.angle, lander.angularVelocity
+    aim_x, aim_y, descending = aim_point(env)
+
+    want_vx = float(np.clip(POSITION_GAIN * (aim_x - x), -MAX_SPEED_X, MAX_SPEED_X))
+    if descending:
+        want_vy = -(DESCENT_SPEED + DESCENT_RATE * max(0.0, y - LANDED_Y))
+        want_vy = max(want_vy, -MAX_SPEED_Y)
+    else:
+        want_vy = float(np.clip(POSITION_GAIN * (aim_y - y), -MAX_SPEED_Y, MAX_SPEED_Y))
+    accel_x = VELOCITY_GAIN * (want_vx - vx)
+    accel_y = VELOCITY_GAIN * (want_vy - vy) + GRAVITY
+    want_angle = float(np.clip(math.atan2(-accel_x, max(accel_y, 1.0)), -MAX_TILT, MAX_TILT))
+    thrust = max(accel_y, 0.0) / max(math.cos(angle), 0.3)
+
+    if env.legs[0].ground_contact or env.legs[1].ground_contact:
+        # On touchdown keep level and only brake a fall that would compress the legs to the body.
+        want_angle = 0.0
+        thrust = VELOCITY_GAIN * max(0.0, -vy - TOUCHDOWN_SPEED) + GRAVITY if vy < -TOUCHDOWN_SPEED else 0.0
+    main = thrust / MAIN_ENGINE_ACCEL  # share of full power
+    main_action = -1.0 if main < 0.25 else 2.0 * max(main, 0.5) - 1.0 + 1e-3
+    side_action = -ANGLE_GAIN * (want_angle - angle) + ANGULAR_VELOCITY_GAIN * angular_velocity * 0.4
+    action = np.array([main_action, side_action], dtype=np.float64)
+    return action, min(1.0, max(0.0, y - LANDED_Y) / NOISE_FADE_HEIGHT)
+
+
+def aim_point(env: GuidedLunarLander) -> tuple[float, float, bool]:
+    """Where to fly now, and whether this is the final descent onto the pad."""
+    progress = env.progress
+    x = env.lander.position[0]
+    if progress.ready_to_land:
+        if abs(x - PAD_X) < ALIGN_TOLERANCE:
+            return PAD_X, LANDED_Y, True
+        return PAD_X, max(LANDED_Y + HOVER_ABOVE_PAD, terrain_height(env, x, PAD_X) + TERRAIN_CLEARANCE), False
+    cx, cy = region_center(progress.target.region)
+    x_min, x_max, y_min, y_max = region_bounds(progress.target.region)
+    safe_y = terrain_height(env, x, cx) + TERRAIN_CLEARANCE
+    inset = REGION_INSET * (y_max - y_min)
+    return cx, min(max(cy, safe_y), y_max - inset), False
 
 
 def terrain_height(env: GuidedLunarLander, x_from: float, x_to: float) -> float:

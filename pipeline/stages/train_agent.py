@@ -127,6 +127,13 @@ def check_settings(params: Params, curricula: list[str]) -> None:
         curriculum_generator(params, curriculum)
 
 
+def _may_start_processes() -> None:
+    """A pool process's initializer: a Pool's processes are daemons, which may not start processes,
+    and a training with ``workers`` > 1 starts its env workers (``pipeline.workers``). Those end with
+    the training: they stop when their pipe to it closes."""
+    multiprocessing.current_process().daemon = False
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     params = load_params()
@@ -143,7 +150,8 @@ def main(argv: list[str] | None = None) -> None:
         return
     settings = params.algos[params.algo]
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch and JAX thread each
-    with context.Manager() as manager, context.Pool(jobs) as pool:  # leaving the block ends the workers
+    # Leaving the block ends the pool's processes; they may start processes of their own (env workers).
+    with context.Manager() as manager, context.Pool(jobs, initializer=_may_start_processes) as pool:
         queue = manager.Queue()
         runs = {curriculum: pool.apply_async(train, (curriculum, queue)) for curriculum in curricula}
         bars = {
@@ -196,7 +204,15 @@ def train(curriculum: str, progress=None) -> None:
     )
     away_start = params.away_starts.get(curriculum, 0.0)
     env = make_training_env(
-        languages, settings.n_envs, guidance, params.seed, shaping, generator, training.part_way, away_start
+        languages,
+        settings.n_envs,
+        guidance,
+        params.seed,
+        shaping,
+        generator,
+        training.part_way,
+        away_start,
+        settings.workers,
     )
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
@@ -215,7 +231,8 @@ def train(curriculum: str, progress=None) -> None:
         **({"pilot_warmup": asdict(warmup)} if warmup else {}),
         **({"pilot_cloning": asdict(cloning)} if cloning else {}),
         "generated": asdict(params.generated[curriculum]) if generator else None,
-        "settings": json.loads(json.dumps(asdict(settings))),
+        # workers recorded only when more than 1, as above (a run with other workers is another run).
+        "settings": json.loads(json.dumps({k: v for k, v in asdict(settings).items() if k != "workers" or v != 1})),
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)
@@ -260,6 +277,7 @@ def train(curriculum: str, progress=None) -> None:
         model.dump_logs()  # SB3's diagnostics at the final step: every training has some
         final = evaluation.evaluate()  # the saved model's; logged last, so dvclive's summary
     wall = time.perf_counter() - started
+    env.close()  # its worker processes, if any
     model.save(out / MODEL_FILE)
     checkpoint.clear()
     record = dict(run)

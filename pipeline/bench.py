@@ -314,12 +314,23 @@ def bench_agents(
     def guided_env() -> gym.Env:
         return GuidedObservation(gym.make("GuidedLunarLander-v0", render_mode="rgb_array"), guidance)
 
+    ppo_settings = _bench_settings("ppo")
+    ppo_envs = ppo_settings.n_envs
+    # PPO's envs: in the learner's process, and (the params' `workers`, if more) in env worker processes.
+    ppo_where = {1: "in the learner's process"}
+    if ppo_settings.workers > 1:
+        ppo_where[ppo_settings.workers] = f"in {ppo_settings.workers} env worker processes"
+    ppo_envs_stepped = {w: make_training_env(languages, ppo_envs, guidance, 0, workers=w) for w in ppo_where}
     variants = {
         "LunarLanderContinuous-v3 (plain)": _stepper("LunarLanderContinuous-v3", None, 0),
         "guided + embeddings, 1 env": _stepper_on(guided_env(), 0),
         f"guided + embeddings, {n_envs} envs (batched CNN)": _vec_stepper(
             make_training_env(languages, n_envs, guidance, 0), 0
         ),
+        **{
+            f"guided + embeddings, {ppo_envs} envs (PPO's), {where}": _vec_stepper(ppo_envs_stepped[w], 0)
+            for w, where in ppo_where.items()
+        },
     }
     rates = measure(variants, steps, rounds)
     plain = next(iter(rates.values()))
@@ -339,18 +350,12 @@ def bench_agents(
                 learners[f"{name} {backend} {where}"] = _learner_stepper(model)
     learned = measure(learners, sac_steps, rounds)
 
-    ppo_settings = _bench_settings("ppo")
-    ppo_envs = ppo_settings.n_envs
     rollout = PPO_ROLLOUT_STEPS * ppo_envs
     ppo_plain = make_model(
         "ppo", in_backend(ppo_settings, "ppo", "sb3"), make_vec_env("LunarLanderContinuous-v3", ppo_envs, seed=0), 0
     )
-    # Guided: in the learner's process, and (the params' `workers`, if more) in env worker processes.
-    ppo_workers = sorted({1, ppo_settings.workers})
-    ppo_where = {w: "in the learner's process" if w == 1 else f"in {w} env worker processes" for w in ppo_workers}
     ppo_models = {"plain": ppo_plain}
-    for workers in ppo_workers:
-        env = make_training_env(languages, ppo_envs, guidance, 0, workers=workers)
+    for workers, env in ppo_envs_stepped.items():
         ppo_models[workers] = make_model("ppo", replace(ppo_settings, workers=workers), env, 0)
     for model in ppo_models.values():
         model.learn(rollout)

@@ -4,6 +4,9 @@ import re
 
 from pipeline.bench import bench_agents, bench_evaluate
 
+# PPO's envs in one process and in the default params' 2 env workers (``ppo.workers``).
+PPO_WHERE = ("in the learner's process", "in 2 env worker processes")
+
 
 def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     table = bench_agents(steps=30, sac_steps=20, n_envs=2, rounds=1, encoders=str(tmp_path))
@@ -18,8 +21,9 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
             for backend in ("sb3", "sbx")
             for where in ("LunarLanderContinuous-v3", "guided observations, 4 env(s)")
         ),
+        *(f"guided + embeddings, 16 envs (PPO's), {where}" for where in PPO_WHERE),
         "sb3, LunarLanderContinuous-v3",
-        "sb3, guided observations (batched CNN)",
+        *(f"sb3, guided observations (batched CNN), {where}" for where in PPO_WHERE),
     ]:
         assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
     assert "1 thread(s), as training" in table

@@ -5,7 +5,7 @@ agents``), all of which one learner process runs on its one core. :class:`Worker
 to ``workers`` processes: each holds a :class:`~pipeline.guidance.GuidanceVecEnv` of its share of
 the envs and embeds their frames in one batch, so only 28-dim observations, rewards and infos
 cross the pipes. SB3's ``SubprocVecEnv`` runs one env a process instead, which would embed every
-frame alone (about 3.6 times the CNN's cost a frame on this project's CPU).
+frame alone (about 4 times the CNN's cost a frame in a batch: ``python -m pipeline bench agents``).
 
 It pays where the machine has a core per worker besides the learner's: PPO, whose learner is
 cheap, on a machine to itself. Env ``i`` gets the same seed as in one process, but a CNN batch of

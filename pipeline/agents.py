@@ -329,9 +329,8 @@ def make_training_env(
 
             return make_share
 
-        venv = WorkerVecEnv([maker(share.start, len(share)) for share in shares(n_envs, workers)])
-        venv.seed(seed)
-        return venv
+        # Each share is seeded as in one process (env i: seed + i) by its own make_training_env.
+        return WorkerVecEnv([maker(share.start, len(share)) for share in shares(n_envs, workers)])
 
     def make() -> gym.Env:
         env = monitored_env(languages, shaping, generator, part_way, away_start)

@@ -360,14 +360,11 @@ def bench_agents(
     for model in ppo_models.values():
         model.learn(rollout)
     ppo = measure({name: _learner_stepper(model) for name, model in ppo_models.items()}, 2 * rollout, rounds)
-    for name, model in ppo_models.items():
-        if name != "plain":
-            model.get_env().close()
 
     # PPO's ceiling in one process with this CNN: a guided step costs at least a plain one plus the CNN's share.
-    in_process = make_training_env(languages, ppo_envs, guidance, 0)
-    in_process.reset()
-    images = np.stack([guidance.image(env) for env in in_process.get_attr("unwrapped")])
+    images = np.stack([guidance.image(env) for env in ppo_envs_stepped[1].get_attr("unwrapped")])
+    for env in ppo_envs_stepped.values():
+        env.close()  # the workers' processes
     cnn = seconds_per_call(lambda: guidance.model.embed_downsampled(images), 100) / ppo_envs
     ppo_ceiling = (1 / ppo["plain"]) / (1 / ppo["plain"] + cnn)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -183,6 +183,15 @@ class AlgoParams(_Recorded):
     """Which implementation trains it: ``sb3`` (Stable-Baselines3) or ``sbx`` (SBX, JAX)."""
     workers: int = 1
     """Processes that step the ``n_envs`` envs, each a share (``pipeline.workers``); 1: the learner's own."""
+    per_curriculum: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Curriculum name -> hyperparameters it trains with instead of those of ``hyperparameters``
+    (``sac.per_curriculum.telugu.batch_size``); curricula not named train with the shared ones."""
+
+    def for_curriculum(self, curriculum: str) -> AlgoParams:
+        """The settings curriculum ``curriculum`` trains with: its ``per_curriculum`` hyperparameters
+        over the shared ones, and no ``per_curriculum`` left (what its training records)."""
+        own = self.per_curriculum.get(curriculum, {})
+        return replace(self, hyperparameters={**self.hyperparameters, **own}, per_curriculum={})
 
 
 @dataclass(frozen=True)
@@ -493,32 +502,56 @@ HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
 }
 
 
-def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
-    keys = ("steps", "n_envs", "net_arch", "hyperparameters", "action_noise_sigma", "backend", "workers")
-    section = _Section(document, name, keys)
-    steps = _Section({f"{name}.steps": section.get("steps")}, f"{name}.steps", curricula)
-    hyperparameters = section.get("hyperparameters")
+def _check_hyperparameters(hyperparameters: Any, key: str, name: str, backend: str) -> dict[str, Any]:
+    """``hyperparameters`` (the value of params key ``key``) checked as keyword arguments of algorithm
+    ``name``'s class in ``backend``: known names, numbers in range."""
     if not isinstance(hyperparameters, Mapping):
-        raise ParamsError(f"{PARAMS_FILE}: '{name}.hyperparameters' must be a mapping of keyword arguments")
-    backend = section.values.get("backend", "sb3")
-    if backend not in BACKENDS:
-        raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
+        raise ParamsError(f"{PARAMS_FILE}: '{key}' must be a mapping of keyword arguments")
     unknown = sorted(set(hyperparameters) - HYPERPARAMETERS[name, backend])
     if unknown:
         raise ParamsError(
-            f"{PARAMS_FILE}: '{name}.hyperparameters' has unknown {unknown}; allowed for {backend} {name}: "
+            f"{PARAMS_FILE}: '{key}' has unknown {unknown}; allowed for {backend} {name}: "
             f"{', '.join(sorted(HYPERPARAMETERS[name, backend]))}"
         )
-    for key, (low, high, low_open) in HYPERPARAMETER_RANGES.items():
-        value = hyperparameters.get(key)
+    for hyperparameter, (low, high, low_open) in HYPERPARAMETER_RANGES.items():
+        value = hyperparameters.get(hyperparameter)
         if value is None:
             continue
         number = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
         if not number or value < low or (low_open and value == low) or (high is not None and value > high):
             bounds = f"{'(' if low_open else '['}{low:g}, {'inf)' if high is None else f'{high:g}]'}"
-            raise ParamsError(
-                f"{PARAMS_FILE}: '{name}.hyperparameters.{key}' must be a number in {bounds}, not {value!r}"
-            )
+            raise ParamsError(f"{PARAMS_FILE}: '{key}.{hyperparameter}' must be a number in {bounds}, not {value!r}")
+    return dict(hyperparameters)
+
+
+def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, ...]) -> AlgoParams:
+    keys = (
+        "steps",
+        "n_envs",
+        "net_arch",
+        "hyperparameters",
+        "per_curriculum",
+        "action_noise_sigma",
+        "backend",
+        "workers",
+    )
+    section = _Section(document, name, keys)
+    steps = _Section({f"{name}.steps": section.get("steps")}, f"{name}.steps", curricula)
+    backend = section.values.get("backend", "sb3")
+    if backend not in BACKENDS:
+        raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
+    hyperparameters = _check_hyperparameters(section.get("hyperparameters"), f"{name}.hyperparameters", name, backend)
+    own = section.values.get("per_curriculum") or {}  # left out, or a key with nothing under it
+    if not isinstance(own, Mapping) or set(own) - set(curricula):
+        named = sorted(set(own) - set(curricula)) if isinstance(own, Mapping) else own
+        raise ParamsError(
+            f"{PARAMS_FILE}: '{name}.per_curriculum' must map curricula ({', '.join(curricula)}) to "
+            f"hyperparameters, not {named!r}"
+        )
+    per_curriculum = {
+        curriculum: _check_hyperparameters(value, f"{name}.per_curriculum.{curriculum}", name, backend)
+        for curriculum, value in own.items()
+    }
     net_arch = section.get("net_arch")
     if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
@@ -529,10 +562,11 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
         steps={c: steps.integer(c, 1) for c in curricula},
         n_envs=n_envs,
         net_arch=tuple(net_arch),
-        hyperparameters=dict(hyperparameters),
+        hyperparameters=hyperparameters,
         action_noise_sigma=None if sigma is None else section.number("action_noise_sigma"),
         backend=backend,
         workers=workers,
+        per_curriculum=per_curriculum,
     )
 
 

@@ -37,6 +37,9 @@ def default_params_document() -> dict:
     return yaml.safe_load((ROOT / "params.yaml").read_text(encoding="utf-8"))
 
 
+TINY_BATCH = 32  # the tiny agents' batch_size
+
+
 def tiny_document(document: dict) -> dict:
     """The default params shrunk to seconds per stage (agents: a few hundred steps)."""
     tiny = with_overrides(document, TINY_OVERRIDES)
@@ -50,10 +53,13 @@ def tiny_document(document: dict) -> dict:
         section["steps"] = {name: 200 for name in document["curricula"]}
         section["net_arch"] = [32, 32]
         section["n_envs"] = min(section["n_envs"], 2)
-        for key, value in {"learning_starts": 50, "buffer_size": 1000, "n_steps": 64, "batch_size": 32}.items():
-            if key in section["hyperparameters"]:
-                section["hyperparameters"][key] = value
+        shrunk = {"learning_starts": 50, "buffer_size": 1000, "n_steps": 64, "batch_size": TINY_BATCH}
+        for hyperparameters in (section["hyperparameters"], *(section.get("per_curriculum") or {}).values()):
+            hyperparameters.update({key: value for key, value in shrunk.items() if key in hyperparameters})
         tiny[algo] = section
+    # The Telugu agent with a batch of its own, so that the smoke test sees `per_curriculum` reach its training.
+    own = tiny["sac"].get("per_curriculum") or {}
+    tiny["sac"]["per_curriculum"] = {**own, "telugu": {**own.get("telugu", {}), "batch_size": TINY_BATCH // 2}}
     return tiny
 
 

@@ -28,6 +28,19 @@ def test_the_default_params_are_valid():
             r"'ddpg.hyperparameters' has unknown \['qf_learning_rate'\]; allowed for sb3 ddpg: batch_size",
         ),
         (
+            {"sac": {"per_curriculum": {"tamil": {"batch_size": 128}}}},
+            r"'sac.per_curriculum' must map curricula \(telugu, multi, generated\) to hyperparameters, not \['tamil'\]",
+        ),
+        (
+            {"sac": {"per_curriculum": {"telugu": {"batch": 128}}}},
+            r"'sac.per_curriculum.telugu' has unknown \['batch'\]; allowed for sbx sac: batch_size",
+        ),
+        (
+            {"sac": {"per_curriculum": {"telugu": {"batch_size": 0}}}},
+            r"'sac.per_curriculum.telugu.batch_size' must be a number in \[1, inf\)",
+        ),
+        ({"sac": {"per_curriculum": [128]}}, r"'sac.per_curriculum' must map curricula .* not \[128\]"),
+        (
             {"evaluate": {"holdout": {"paths": 0, "episodes": 1, "seed": 1}}},
             r"'evaluate.holdout.paths' must be an integer in \[1, 500\]",
         ),
@@ -65,6 +78,20 @@ def test_the_default_params_are_valid():
 def test_invalid_params_name_the_key_and_the_allowed_values(default_params_document, overrides, message):
     with pytest.raises(ParamsError, match=message):
         parse_params(with_overrides(default_params_document, overrides))
+
+
+def test_a_curriculum_trains_with_its_own_hyperparameters_over_the_shared_ones(default_params_document):
+    sac = {**default_params_document["sac"], "per_curriculum": {"telugu": {"batch_size": 128, "gamma": 0.98}}}
+    settings = parse_params(with_overrides(default_params_document, {"sac": sac})).algos["sac"]
+    telugu, multi = settings.for_curriculum("telugu"), settings.for_curriculum("multi")
+    assert telugu.hyperparameters == {**sac["hyperparameters"], "batch_size": 128, "gamma": 0.98}
+    assert multi.hyperparameters == sac["hyperparameters"] and multi.steps == settings.steps
+    assert telugu.per_curriculum == multi.per_curriculum == {}  # resolved: what a training records
+    assert settings.hyperparameters == sac["hyperparameters"]  # the shared ones stay as they were
+    # Left out, or named with nothing under it: every curriculum trains with the shared ones.
+    for own in ({}, None):
+        same = parse_params(with_overrides(default_params_document, {"sac": {**sac, "per_curriculum": own}}))
+        assert same.algos["sac"].for_curriculum("telugu").hyperparameters == sac["hyperparameters"]
 
 
 def test_missing_params_file(tmp_path):

@@ -127,10 +127,14 @@ def test_embedding_report_writes_every_file_it_declares(project):
 
 
 @pytest.mark.parametrize("curriculum", ["telugu", "multi", "generated"])
-def test_tiny_agents_are_trained_for_every_curriculum(project, curriculum):
+def test_tiny_agents_are_trained_for_every_curriculum(project, tiny_params_document, curriculum):
     record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
     assert record["algo"] == "sac" and record["curriculum"] == curriculum
     assert record["steps"] >= 200 and len(record["encoder_checksum"]) == 64
+    # Its hyperparameters as it trained with them: the Telugu agent's own batch (tiny params), resolved.
+    own = tiny_params_document["sac"]["per_curriculum"].get(curriculum, {})
+    assert record["settings"]["hyperparameters"] == {**tiny_params_document["sac"]["hyperparameters"], **own}
+    assert "per_curriculum" not in record["settings"] and (curriculum != "telugu" or own)
     assert (project / "models/agents" / curriculum / "model.zip").is_file()
     assert (project / "reports/training" / curriculum / "plots/metrics/eval/success_rate.tsv").is_file()
     diagnostics = project / "reports/training" / curriculum / "diagnostics/plots/metrics"

@@ -65,6 +65,8 @@ from pipeline.stages import outputs, run_stage
 CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
 JOBS_VARIABLE = "GUIDED_LANDER_JOBS"  # how many curricula train at once (default: all of them)
 PROGRESS_EVERY = 1000  # env steps between a training process's reports to the progress bars
+# Settings left out of a run's record at these values, so that runs from before they existed keep their records.
+UNRECORDED = (("workers", 1), ("per_curriculum", {}))
 DIAGNOSTICS = "diagnostics"  # under the report folder: SB3's own training diagnostics (dvclive)
 
 
@@ -180,7 +182,7 @@ def train(curriculum: str, progress=None) -> None:
     there instead of drawing SB3's progress bar."""
     params = load_params()
     use_torch_threads()
-    settings = params.algos[params.algo]
+    settings = params.algos[params.algo].for_curriculum(curriculum)
     steps = settings.steps[curriculum]
     languages = params.curricula[curriculum]
     training = params.training
@@ -231,8 +233,9 @@ def train(curriculum: str, progress=None) -> None:
         **({"pilot_warmup": asdict(warmup)} if warmup else {}),
         **({"pilot_cloning": asdict(cloning)} if cloning else {}),
         "generated": asdict(params.generated[curriculum]) if generator else None,
-        # workers recorded only when more than 1, as above (a run with other workers is another run).
-        "settings": json.loads(json.dumps({k: v for k, v in asdict(settings).items() if k != "workers" or v != 1})),
+        # workers recorded only when more than 1, as above (a run with other workers is another run);
+        # the hyperparameters as this curriculum trains with them (its ``per_curriculum`` resolved).
+        "settings": json.loads(json.dumps({k: v for k, v in asdict(settings).items() if (k, v) not in UNRECORDED})),
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)

@@ -82,6 +82,8 @@ sac:
     train_freq: 1
     gradient_steps: -1      # as many as env steps collected: 4 per step of the 4 envs
     learning_starts: 5000   # Zoo: 10000
+  per_curriculum:           # over the hyperparameters above, for one curriculum
+    telugu: {batch_size: 128}  # five seeds: unseen Telugu 100% [99%, 100%] against 88% at 256 (README)
 
 ppo:
   steps: {telugu: 500000, multi: 500000, generated: 500000}

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import gymnasium as gym
 import numpy as np
@@ -168,6 +169,13 @@ def leg_box(start: str, end: str) -> frozenset[str]:
     (r0, c0), (r1, c1) = grid_position(start), grid_position(end)
     rows, columns = range(min(r0, r1), max(r0, r1) + 1), range(min(c0, c1), max(c0, c1) + 1)
     return frozenset(REGIONS[r * len(COLUMNS) + c] for r in rows for c in columns) - {start, end}
+
+
+def diagonal_legs(regions: Sequence[str]) -> int:
+    """How many legs of a path change both row and column: the legs whose straight line passes from
+    one region to the next only through their shared corner (:func:`leg_box` holds the two others)."""
+    positions = [grid_position(region) for region in regions]
+    return sum(r0 != r1 and c0 != c1 for (r0, c0), (r1, c1) in pairwise(positions))
 
 
 class PathKeeping:

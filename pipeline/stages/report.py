@@ -2,7 +2,8 @@
 
 Reads the evaluations (``evaluate``), the training curves (``train_agent``) and the embedding
 metrics (``embedding_report``) of every curriculum and writes: the paper's headline averages and
-Tables 3, 4 and 5 with this run's reward and success beside the paper's; the training curves; per
+Tables 3, 4 and 5 with this run's reward and success beside the paper's; where the paper's reward
+goes (steps off the path and the other costs, paths with a diagonal leg apart); the training curves; per
 suite, the 3x3 grid with every flown trajectory, and a GIF of one flight (re-flown from its seed:
 the agent is deterministic) with the instruction in its own scripts.
 """
@@ -19,11 +20,22 @@ from matplotlib.patches import Rectangle
 
 from pipeline.agents import load_agent
 from pipeline.datasets import read_table
-from pipeline.evaluation import ABLATIONS, AGENT, EPISODES_SCHEMA, PILOT, SLIP_STEPS, curriculum_suites, title
+from pipeline.evaluation import (
+    ABLATIONS,
+    AGENT,
+    EPISODES_SCHEMA,
+    PILOT,
+    SLIP_STEPS,
+    curriculum_suites,
+    diagonal_legs,
+    title,
+)
 from pipeline.flight import flight_images, fly, write_gif
+from pipeline.lexicon import parse_instruction
 from pipeline.params import Params, load_params
 from pipeline.plots import save_figure
 from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center
+from pipeline.reward import LEG_ON_PAD_REWARD
 from pipeline.stages import outputs, run_stage
 from pipeline.stages.evaluate import EPISODES_FILE, metrics_file
 
@@ -146,14 +158,42 @@ def suite_table(rows: pd.DataFrame, entries: list) -> str:
     return "\n".join(lines)
 
 
+REWARD_COSTS_HEADER = [
+    "| agent | suite | paths | successes | paper reward | steps | off the path | other costs |",
+    "|---|---|---|---:|---:|---:|---:|---:|",
+]
+
+
+def reward_costs(curriculum: str, agent_episodes: pd.DataFrame) -> list[str]:
+    """Rows of the table of where the paper's reward goes: per suite, the successful episodes on the
+    paths without a diagonal leg and on those with one, each with its mean paper reward, steps,
+    steps off the path (each costs 1) and the rest of the cost below the landing's pay (steps
+    without progress, tilt, an early touchdown)."""
+    successes = agent_episodes[agent_episodes.success]
+    diagonal = successes.path.map(lambda path: diagonal_legs(parse_instruction(path).regions) > 0)
+    rows = []
+    for suite in agent_episodes.suite.unique():
+        for with_diagonal, label in ((False, "no diagonal leg"), (True, "a diagonal leg")):
+            chosen = successes[(successes.suite == suite) & (diagonal == with_diagonal)]
+            if chosen.empty:
+                continue
+            other = 2 * LEG_ON_PAD_REWARD - chosen.reward - chosen.off_path_steps
+            rows.append(
+                f"| {curriculum} | {suite} | {label} ({chosen.path.nunique()}) | {len(chosen)} | "
+                f"{chosen.reward.mean():.1f} | {chosen.steps.mean():.0f} | {chosen.off_path_steps.mean():.1f} | "
+                f"{other.mean():.1f} |"
+            )
+    return rows
+
+
 def gif_flight(episodes: pd.DataFrame) -> pd.Series:
     """The episode a suite's GIF shows: its first success, or its first episode."""
     successes = episodes[episodes.success]
     return (successes if len(successes) else episodes).sort_values(["path_number", "episode"]).iloc[0]
 
 
-def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[list[str], list[str]]:
-    """(headline table rows, page section) of one curriculum; draws its figures."""
+def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[list[str], list[str], list[str]]:
+    """(headline table rows, reward cost rows, page section) of one curriculum; draws its figures."""
     languages = params.curricula[curriculum]
     made_by = f"evaluate@{curriculum}"
     summaries = {c: read_json(metrics_file(curriculum, c), made_by) for c in (AGENT, PILOT, *ABLATIONS)}
@@ -209,7 +249,7 @@ def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[
             f"with seed {chosen.seed} ({outcome}, {flight.result.steps} steps, reward {flight.result.reward:.1f}).",
             "",
         ]
-    return headline, section
+    return headline, reward_costs(curriculum, agent_episodes), section
 
 
 def main() -> None:
@@ -225,10 +265,12 @@ def main() -> None:
         "| text zeroed | text shuffled | frame zeroed | pilot success |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
+    costs = list(REWARD_COSTS_HEADER)
     sections, curves, records = [], {}, {}
     for curriculum in params.curricula:
-        rows, section = curriculum_section(params, curriculum, figures)
+        rows, cost_rows, section = curriculum_section(params, curriculum, figures)
         headline += rows
+        costs += cost_rows
         sections += section
         curves[curriculum] = training_curves(curriculum)
         records[curriculum] = read_json(outputs.AGENTS / curriculum / "agent.json", "train_agent")
@@ -280,6 +322,19 @@ def main() -> None:
             "## Headline: the paper's averages beside this run's",
             "",
             *headline,
+            "",
+            "## Where the paper's reward goes",
+            "",
+            f"A landing that holds pays {2 * LEG_ON_PAD_REWARD:g}; every step without progress towards the target, or "
+            "in a region off the path, costs 1 (tilt beyond 45 degrees costs more). Over the agent's successful "
+            "episodes, per suite, the paths without a diagonal leg (one that changes row and column, such as "
+            "middle left -> bottom center) and those with one (paths in brackets): mean paper reward, steps, "
+            f"steps off the path, and the other costs ({2 * LEG_ON_PAD_REWARD:g} - reward - off-path steps: "
+            "steps without progress, tilt, early touchdowns). A diagonal leg's straight line crosses from one "
+            "region to the next only at their shared corner; a flight that cuts it wider passes through one of "
+            "the two corner regions, off the path under the paper's reward (faithful success allows it).",
+            "",
+            *costs,
             "",
             *sections,
             "## Training",

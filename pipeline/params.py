@@ -214,6 +214,9 @@ class TrainingParams(_Recorded):
     step_penalty: float = limits(0.0, default=1.0)
     """Training reward only: each step the paper's reward pays -1 for (no progress, or off the path)
     pays ``-step_penalty`` instead (``pipeline.shaping``); 1: the paper's."""
+    off_path_penalty: float = limits(0.0, default=0.0)
+    """Training reward only: this much more for each step in a region off the path (neither the last
+    reached waypoint's nor the target's), on top of what the paper's reward pays (``pipeline.shaping``)."""
     shaping_form: str = limits(choices=SHAPING_FORMS, default="discounted")
     """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
     policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""

@@ -32,6 +32,9 @@ evaluation, Monitor's episode rewards and every report use the paper's reward.
 Not a shaping term, and so not policy-keeping: ``training.step_penalty`` scales the paper's own -1
 for a step without progress or off the path (its ``progress`` term), so that training can weigh the
 paper reward's time and path costs against the shaping's pay for distance flown; 1 keeps them.
+``training.off_path_penalty`` charges only the steps off the path that much more: the paper's -1 for
+them is what its reward loses on the legs that change row and column (the results page, *Where the
+paper's reward goes*); 0 keeps it.
 """
 
 from __future__ import annotations
@@ -71,9 +74,11 @@ class Shaping:
     form: str = "discounted"
     step_penalty: float = 1.0
     """What a step the paper's reward pays -1 for (no progress, or off the path) costs in training."""
+    off_path: float = 0.0
+    """What a step in a region off the path costs in training on top of that."""
 
     def __post_init__(self) -> None:
-        for name in ("coef", "landing", "touchdown", "step_penalty"):
+        for name in ("coef", "landing", "touchdown", "step_penalty", "off_path"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, not {getattr(self, name)}")
         if not 0 < self.gamma <= 1:
@@ -84,7 +89,7 @@ class Shaping:
     @property
     def active(self) -> bool:
         """Whether any term is on (else the paper's reward is trained on as it is)."""
-        return self.coef > 0 or self.landing > 0 or self.touchdown > 0 or self.step_penalty != 1.0
+        return self.coef > 0 or self.landing > 0 or self.touchdown > 0 or self.step_penalty != 1.0 or self.off_path > 0
 
 
 class ProgressShaping(gym.Wrapper):
@@ -145,4 +150,9 @@ class ProgressShaping(gym.Wrapper):
         self._potential = potential
         info["shaping"] = shaping
         penalty = (self.shaping.step_penalty - 1.0) * info["reward_terms"]["progress"]
+        if self.shaping.off_path:
+            progress = self.env.unwrapped.progress  # after the step: a waypoint just reached is on the path
+            region = info["region"]
+            if region not in (progress.last_region, progress.target.region):
+                penalty -= self.shaping.off_path
         return observation, reward + shaping + penalty, terminated, truncated, info

@@ -6,6 +6,7 @@ from stable_baselines3.common.monitor import Monitor
 
 import pipeline  # noqa: F401
 from pipeline.agents import make_training_env, monitored_env
+from pipeline.evaluation import PathKeeping
 from pipeline.lexicon import default_lexicon
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import LANDED_Y, PAD_X, region_center
@@ -277,3 +278,29 @@ def test_step_penalty_scales_only_the_papers_steps_without_progress(step_penalty
     assert Shaping(step_penalty=2.0).active and not Shaping().active
     with pytest.raises(ValueError, match="step_penalty"):
         Shaping(step_penalty=-1.0)
+
+
+def test_off_path_penalty_charges_only_the_steps_off_the_path():
+    """Training only: each step in a region neither the last reached waypoint's nor the target's (as
+    the evaluation counts them) costs off_path_penalty more; every other step's reward is untouched."""
+    flights = {}
+    for off_path in (0.0, 2.0):
+        env = monitored_env(["en"], Shaping(coef=10.0, gamma=0.99, off_path=off_path))
+        pilot, steps = ScriptedPilot(), []
+        env.reset(seed=0, options={"instruction": PATH})
+        while True:
+            _, reward, terminated, truncated, info = env.step(pilot.act(env.unwrapped))
+            steps.append((reward, info))
+            if terminated or truncated:
+                break
+        flights[off_path] = steps
+    keeping = PathKeeping(PATH.regions)
+    keeping({})  # the call after reset
+    for (reward, info), (charged, _) in zip(flights[0.0], flights[2.0], strict=True):
+        before = keeping.off_path_steps
+        keeping(info)
+        assert charged == pytest.approx(reward - 2.0 * (keeping.off_path_steps - before), abs=1e-9)
+    assert keeping.off_path_steps > 5  # the pilot cuts the diagonal leg (middle right -> bottom center) wide
+    assert Shaping(off_path=1.0).active
+    with pytest.raises(ValueError, match="off_path"):
+        Shaping(off_path=-1.0)

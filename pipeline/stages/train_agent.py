@@ -203,6 +203,7 @@ def train(curriculum: str, progress=None) -> None:
         gamma,
         training.shaping_form,
         training.step_penalty,
+        training.off_path_penalty,
     )
     away_start = params.away_starts.get(curriculum, 0.0)
     env = make_training_env(
@@ -226,6 +227,7 @@ def train(curriculum: str, progress=None) -> None:
         # Recorded only when on, so that the records (and checkpoints) of runs without it stay as they were.
         **({"touchdown_shaping": training.touchdown_shaping} if training.touchdown_shaping else {}),
         **({"step_penalty": training.step_penalty} if training.step_penalty != 1.0 else {}),
+        **({"off_path_penalty": training.off_path_penalty} if training.off_path_penalty else {}),
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,

@@ -100,6 +100,11 @@ class PathProgress:
         """The last reached waypoint's region, or the origin of a start away from the path."""
         return self._origin if self._origin is not None else self._waypoints[self.reached - 1].region
 
+    def on_path(self, region: str) -> bool:
+        """Whether ``region`` is on the path now: the last reached waypoint's or the target's (else
+        the paper's reward pays -1 for the step, a deviation)."""
+        return region == self.last_region or region == self.target.region
+
     @property
     def completion(self) -> float:
         """Share of the path's waypoints reached in order (the start included)."""
@@ -189,7 +194,7 @@ class PaperReward:
         closer = math.hypot(state.x - tx, state.y - ty) < math.hypot(previous.x - tx, previous.y - ty) - MIN_PROGRESS
         region = state.region
         reached = progress.update(region)
-        if not (closer and (region == progress.last_region or region == progress.target.region)):
+        if not (closer and progress.on_path(region)):
             terms.progress = NO_PROGRESS_PENALTY
 
         tilt = abs(math.remainder(state.angle, math.tau))

@@ -150,9 +150,7 @@ class ProgressShaping(gym.Wrapper):
         self._potential = potential
         info["shaping"] = shaping
         penalty = (self.shaping.step_penalty - 1.0) * info["reward_terms"]["progress"]
-        if self.shaping.off_path:
-            progress = self.env.unwrapped.progress  # after the step: a waypoint just reached is on the path
-            region = info["region"]
-            if region not in (progress.last_region, progress.target.region):
-                penalty -= self.shaping.off_path
+        # As the paper's reward judges the step, after it: a waypoint just reached is on the path.
+        if self.shaping.off_path and not self.env.unwrapped.progress.on_path(info["region"]):
+            penalty -= self.shaping.off_path
         return observation, reward + shaping + penalty, terminated, truncated, info

@@ -158,6 +158,7 @@ def suite_table(rows: pd.DataFrame, entries: list) -> str:
     return "\n".join(lines)
 
 
+LANDING_PAY = 2 * LEG_ON_PAD_REWARD  # a landing that holds, both legs on the pad
 REWARD_COSTS_HEADER = [
     "| agent | suite | paths | successes | paper reward | steps | off the path | other costs |",
     "|---|---|---|---:|---:|---:|---:|---:|",
@@ -170,14 +171,15 @@ def reward_costs(curriculum: str, agent_episodes: pd.DataFrame) -> list[str]:
     steps off the path (each costs 1) and the rest of the cost below the landing's pay (steps
     without progress, tilt, an early touchdown)."""
     successes = agent_episodes[agent_episodes.success]
-    diagonal = successes.path.map(lambda path: diagonal_legs(parse_instruction(path).regions) > 0)
+    diagonal_paths = [path for path in successes.path.unique() if diagonal_legs(parse_instruction(path).regions)]
+    diagonal = successes.path.isin(diagonal_paths)
     rows = []
     for suite in agent_episodes.suite.unique():
         for with_diagonal, label in ((False, "no diagonal leg"), (True, "a diagonal leg")):
             chosen = successes[(successes.suite == suite) & (diagonal == with_diagonal)]
             if chosen.empty:
                 continue
-            other = 2 * LEG_ON_PAD_REWARD - chosen.reward - chosen.off_path_steps
+            other = LANDING_PAY - chosen.reward - chosen.off_path_steps
             rows.append(
                 f"| {curriculum} | {suite} | {label} ({chosen.path.nunique()}) | {len(chosen)} | "
                 f"{chosen.reward.mean():.1f} | {chosen.steps.mean():.0f} | {chosen.off_path_steps.mean():.1f} | "
@@ -325,11 +327,11 @@ def main() -> None:
             "",
             "## Where the paper's reward goes",
             "",
-            f"A landing that holds pays {2 * LEG_ON_PAD_REWARD:g}; every step without progress towards the target, or "
+            f"A landing that holds pays {LANDING_PAY:g}; every step without progress towards the target, or "
             "in a region off the path, costs 1 (tilt beyond 45 degrees costs more). Over the agent's successful "
             "episodes, per suite, the paths without a diagonal leg (one that changes row and column, such as "
             "middle left -> bottom center) and those with one (paths in brackets): mean paper reward, steps, "
-            f"steps off the path, and the other costs ({2 * LEG_ON_PAD_REWARD:g} - reward - off-path steps: "
+            f"steps off the path, and the other costs ({LANDING_PAY:g} - reward - off-path steps: "
             "steps without progress, tilt, early touchdowns). A diagonal leg's straight line crosses from one "
             "region to the next only at their shared corner; a flight that cuts it wider passes through one of "
             "the two corner regions, off the path under the paper's reward (faithful success allows it).",

@@ -382,3 +382,38 @@ def test_a_training_killed_part_way_resumes_and_ends_as_if_never_stopped(project
     for mine, theirs in zip(parameters, uninterrupted[0], strict=True):
         np.testing.assert_array_equal(mine, theirs)
     assert not checkpoints.exists()
+
+
+def test_a_stage_killed_after_a_curriculum_finished_does_not_train_it_again(project, tmp_path):
+    """One after the other (GUIDED_LANDER_JOBS=1): killed once the first curriculum is done, the
+    stage's rerun in a workspace without its outputs (as a killed ``dvc exp run`` leaves it) puts
+    that curriculum's back as they were, record (wall time included) and curves, and trains the rest;
+    at the end no checkpoint is left."""
+    copy = tmp_path / "project"
+    shutil.copytree(project, copy, symlinks=True)
+    environment = {**stage_env(), "GUIDED_LANDER_JOBS": "1"}
+    stage = [sys.executable, "-m", "pipeline.stages.train_agent"]
+    checkpoints = copy / "models/checkpoints"
+    training = subprocess.Popen(stage, cwd=copy, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while not list(checkpoints.glob("*/finished")) and training.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    training.send_signal(signal.SIGKILL)
+    assert training.wait() == -signal.SIGKILL, "the stage ended before it was killed"
+    (first,) = [folder.parent.name for folder in checkpoints.glob("*/finished")]
+    kept = {"record": (copy / "models/agents" / first / "agent.json").read_bytes()}
+    kept["outcome"] = training_outcome(copy, first)
+    for outputs in ("models/agents", "reports/training"):
+        shutil.rmtree(copy / outputs)
+
+    output = run(stage, copy, extra_env={"GUIDED_LANDER_JOBS": "1"})
+    assert f"{first} had finished in a run of the stage that was stopped: its outputs restored" in output, output
+    trained = [c for c in ("telugu", "multi", "generated") if f"train_agent: sac on {c}," in output]
+    assert sorted(trained) == sorted({"telugu", "multi", "generated"} - {first}), output
+    assert (copy / "models/agents" / first / "agent.json").read_bytes() == kept["record"]
+    parameters, final, curves = training_outcome(copy, first)
+    assert final == kept["outcome"][1] and curves == kept["outcome"][2]
+    for mine, theirs in zip(parameters, kept["outcome"][0], strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+    assert all((copy / "models/agents" / c / "model.zip").exists() for c in trained)
+    assert not any(checkpoints.iterdir())

@@ -15,8 +15,10 @@ training is one process on one thread whatever the others do, so its result is t
   ``dvc metrics show`` keeps to the evaluation;
 * ``models/checkpoints/<curriculum>/`` (not a DVC output, git-ignored): a checkpoint every
   ``training.checkpoint_every`` steps (``pipeline.agents.Checkpoint``); a run killed at any moment
-  resumes from the last one and ends as if never stopped (weights, curves, evaluation); a finished
-  run removes them. With the environment variable ``GUIDED_LANDER_CHECKPOINTS`` set, they go to
+  resumes from the last one and ends as if never stopped (weights, curves, evaluation). A finished
+  training leaves a copy of its outputs there instead, which a rerun of a stage stopped before its
+  other curricula finished restores rather than training again; the stage removes the folder when
+  every curriculum is done. With the environment variable ``GUIDED_LANDER_CHECKPOINTS`` set, they go to
   ``$GUIDED_LANDER_CHECKPOINTS/<curriculum>-<run>`` instead (``<run>``: a hash of everything that
   defines the run), outside the workspace: what lets a killed ``dvc exp run --queue`` experiment,
   whose temporary workspace DVC deletes, resume when it is queued again.
@@ -46,6 +48,7 @@ from pipeline.agents import (
     Checkpoint,
     GuidedEvalCallback,
     TrainingDiagnostics,
+    checkpoint_folders,
     clone_pilot,
     discount,
     make_model,
@@ -68,6 +71,7 @@ PROGRESS_EVERY = 1000  # env steps between a training process's reports to the p
 # Settings left out of a run's record at these values, so that runs from before they existed keep their records.
 UNRECORDED = (("workers", 1), ("per_curriculum", {}))
 DIAGNOSTICS = "diagnostics"  # under the report folder: SB3's own training diagnostics (dvclive)
+FINISHED = "finished"  # in a checkpoint folder: a finished training's outputs, until the stage ends
 
 
 def checkpoint_folder(default: Path, curriculum: str, run: dict) -> Path:
@@ -129,6 +133,38 @@ def check_settings(params: Params, curricula: list[str]) -> None:
         curriculum_generator(params, curriculum)
 
 
+def keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> None:
+    """Put a copy of a finished training's output ``folders`` in its checkpoint folder, in place of
+    its checkpoints, so that a stage stopped before its other curricula finish does not train this one
+    again (:func:`restore_finished`): a killed ``dvc exp run`` loses its workspace, outputs included.
+    Written under a temporary name and renamed when complete, like a checkpoint."""
+    partial = checkpoints / f".{FINISHED}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    partial.mkdir(parents=True)
+    for name, folder in folders.items():
+        shutil.copytree(folder, partial / name)
+    (partial / Checkpoint.RECORD).write_text(json.dumps(run, indent=2) + "\n")
+    shutil.rmtree(checkpoints / FINISHED, ignore_errors=True)
+    partial.rename(checkpoints / FINISHED)
+    for stale in checkpoint_folders(checkpoints):
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+def restore_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> bool:
+    """Put back the outputs :func:`keep_finished` kept of the same ``run``, byte for byte; False if
+    there are none."""
+    finished = checkpoints / FINISHED
+    try:
+        if json.loads((finished / Checkpoint.RECORD).read_text()) != run:
+            return False  # another run's
+    except (OSError, ValueError):
+        return False
+    for name, folder in folders.items():
+        shutil.rmtree(folder, ignore_errors=True)
+        shutil.copytree(finished / name, folder)
+    return True
+
+
 def _may_start_processes() -> None:
     """A pool process's initializer: a Pool's processes are daemons, which may not start processes,
     and a training with ``workers`` > 1 starts its env workers (``pipeline.workers``). Those end with
@@ -146,10 +182,14 @@ def main(argv: list[str] | None = None) -> None:
     curricula = list(argv or params.curricula)
     check_settings(params, curricula)
     jobs = training_jobs(len(curricula))
-    if jobs == 1:
-        for curriculum in curricula:
-            train(curriculum)
-        return
+    finished = [train(curriculum) for curriculum in curricula] if jobs == 1 else _train_at_once(params, curricula, jobs)
+    for checkpoints in finished:  # every curriculum is done: the copies of their outputs may go
+        shutil.rmtree(checkpoints, ignore_errors=True)
+
+
+def _train_at_once(params: Params, curricula: list[str], jobs: int) -> list[Path]:
+    """:func:`train` each curriculum in a process of its own, ``jobs`` at a time, with a progress
+    bar each; their checkpoint folders."""
     settings = params.algos[params.algo]
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch and JAX thread each
     # Leaving the block ends the pool's processes; they may start processes of their own (env workers).
@@ -173,13 +213,13 @@ def main(argv: list[str] | None = None) -> None:
         finally:
             for bar in bars.values():
                 bar.close()
-        for run in runs.values():
-            run.get()
+        return [run.get() for run in runs.values()]
 
 
-def train(curriculum: str, progress=None) -> None:
+def train(curriculum: str, progress=None) -> Path:
     """Train ``curriculum``'s agent (module docstring); with ``progress`` (a queue), report its steps
-    there instead of drawing SB3's progress bar."""
+    there instead of drawing SB3's progress bar. Returns its checkpoint folder, which holds a copy of
+    its outputs (:func:`keep_finished`) until the stage removes it."""
     params = load_params()
     use_torch_threads()
     settings = params.algos[params.algo].for_curriculum(curriculum)
@@ -206,17 +246,6 @@ def train(curriculum: str, progress=None) -> None:
         training.off_path_penalty,
     )
     away_start = params.away_starts.get(curriculum, 0.0)
-    env = make_training_env(
-        languages,
-        settings.n_envs,
-        guidance,
-        params.seed,
-        shaping,
-        generator,
-        training.part_way,
-        away_start,
-        settings.workers,
-    )
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,
@@ -241,6 +270,22 @@ def train(curriculum: str, progress=None) -> None:
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)
+    if restore_finished(checkpoints, run, {"model": out, "report": report}):
+        print(f"train_agent: {curriculum} had finished in a run of the stage that was stopped: its outputs restored")
+        if progress:
+            progress.put((curriculum, steps))
+        return checkpoints
+    env = make_training_env(
+        languages,
+        settings.n_envs,
+        guidance,
+        params.seed,
+        shaping,
+        generator,
+        training.part_way,
+        away_start,
+        settings.workers,
+    )
     resumed = resume(checkpoints, run, params.algo, settings.backend, env, warmup)
     if resumed is not None:
         print(f"train_agent: resuming {curriculum} from a checkpoint at {resumed.step} steps")
@@ -284,7 +329,6 @@ def train(curriculum: str, progress=None) -> None:
     wall = time.perf_counter() - started
     env.close()  # its worker processes, if any
     model.save(out / MODEL_FILE)
-    checkpoint.clear()
     record = dict(run)
     record.update(
         {
@@ -299,7 +343,9 @@ def train(curriculum: str, progress=None) -> None:
         }
     )
     (out / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
+    keep_finished(checkpoints, run, {"model": out, "report": report})
     print(f"train_agent: {params.algo} on {curriculum}, {model.num_timesteps} steps in {wall:.0f} s: {final}")
+    return checkpoints
 
 
 if __name__ == "__main__":

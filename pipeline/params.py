@@ -217,6 +217,10 @@ class TrainingParams(_Recorded):
     off_path_penalty: float = limits(0.0, default=0.0)
     """Training reward only: this much more for each step in a region off the path (neither the last
     reached waypoint's nor the target's), on top of what the paper's reward pays (``pipeline.shaping``)."""
+    corner_shaping: float = limits(0.0, 1.0, default=0.0)
+    """Training reward only: on a leg that changes row and column by one each, this share of the
+    shaping's path left to fly goes through the corner the two regions share, the one way that stays
+    on the path (``pipeline.shaping``); 0: straight to the target."""
     shaping_form: str = limits(choices=SHAPING_FORMS, default="discounted")
     """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
     policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 
 from pipeline.lexicon import Instruction, Waypoint
-from pipeline.regions import LANDED_Y, PAD_X, region_center, region_of
+from pipeline.regions import LANDED_Y, PAD_X, REGION_H, REGION_W, WORLD_H, grid_position, region_center, region_of
 
 NO_PROGRESS_PENALTY = -1.0  # per step that does not bring the lander closer to its target
 MIN_PROGRESS = 1e-3  # world units a step must close on the target to count as "closer" (0.05 m/s)
@@ -114,15 +114,31 @@ class PathProgress:
         """The target's reference point: its region's center, or the pad for the final waypoint."""
         return self._points[min(self.reached, self._final)]
 
-    def remaining_distance(self, x: float, y: float) -> float:
+    def shared_corner(self) -> tuple[float, float] | None:
+        """The grid point that the last reached waypoint's region and the target's share, when the
+        leg between them changes row and column by one each: the one way along that leg that stays
+        on the path (any other crosses a third region). None for any other leg."""
+        (row, column), (target_row, target_column) = grid_position(self.last_region), grid_position(self.target.region)
+        if abs(row - target_row) != 1 or abs(column - target_column) != 1:
+            return None
+        return max(column, target_column) * REGION_W, WORLD_H - max(row, target_row) * REGION_H
+
+    def remaining_distance(self, x: float, y: float, through_corner: float = 0.0) -> float:
         """Length of the path left to fly from ``(x, y)``: to the target, then point to point to the pad.
 
-        It never grows when a waypoint is reached (triangle inequality), so its decrease measures
-        progress along the whole path, not just towards the current target.
+        With ``through_corner`` (0 to 1), on a leg that changes row and column by one each, the way
+        to the target is that share of the way through the regions' :meth:`shared_corner` (and the
+        rest straight). It never grows when a waypoint is reached (triangle inequality), so its
+        decrease measures progress along the whole path, not just towards the current target.
         """
         i = min(self.reached, self._final)
         tx, ty = self._points[i]
-        return math.hypot(x - tx, y - ty) + self._tail[i]
+        left = math.hypot(x - tx, y - ty)
+        corner = self.shared_corner() if through_corner else None
+        if corner is not None:
+            through = math.hypot(x - corner[0], y - corner[1]) + math.hypot(corner[0] - tx, corner[1] - ty)
+            left += through_corner * (through - left)
+        return left + self._tail[i]
 
     def update(self, region: str) -> bool:
         """Mark the target reached if ``region`` is its region; return whether it was."""

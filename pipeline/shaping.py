@@ -10,6 +10,12 @@ the algorithm discounts, the terms of an episode sum to ``gamma**T * phi(s_T) - 
 is ``-phi(s_0)`` when the episode ends (landed or crashed) and depends on no action. A time-limit
 truncation is not terminal: its state keeps its potential, as the algorithm bootstraps from it.
 
+On a leg that changes row and column by one each (top left to middle center), the straight line
+to the target's center crosses a third region, which the paper's reward charges -1 a step; the
+only way that stays on the path is through the corner the two regions share. With ``corner`` (0 to
+1) that share of the path left to fly to such a target is measured through the corner
+(:meth:`~pipeline.reward.PathProgress.remaining_distance`), so that the potential leads there.
+
 A second, optional term aims the final approach: once the pad is the target, the potential also
 falls by ``landing`` per world unit the lander is off the pad's center line, fading in over the
 last half region height above the pad (``LANDING_BAND``). A landing holds only with both legs
@@ -76,11 +82,15 @@ class Shaping:
     """What a step the paper's reward pays -1 for (no progress, or off the path) costs in training."""
     off_path: float = 0.0
     """What a step in a region off the path costs in training on top of that."""
+    corner: float = 0.0
+    """Share of the way to a target diagonal to the last waypoint measured through their shared corner."""
 
     def __post_init__(self) -> None:
         for name in ("coef", "landing", "touchdown", "step_penalty", "off_path"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, not {getattr(self, name)}")
+        if not 0 <= self.corner <= 1:
+            raise ValueError(f"corner must be in [0, 1], not {self.corner}")
         if not 0 < self.gamma <= 1:
             raise ValueError(f"gamma must be in (0, 1], not {self.gamma}")
         if self.form not in SHAPING_FORMS:
@@ -119,7 +129,7 @@ class ProgressShaping(gym.Wrapper):
         shaping, lander = self.shaping, self.env.unwrapped
         x, y = lander.lander.position
         progress = lander.progress
-        potential = -shaping.coef * progress.remaining_distance(x, y)
+        potential = -shaping.coef * progress.remaining_distance(x, y, shaping.corner)
         if (shaping.landing or shaping.touchdown) and progress.ready_to_land:
             nearness = min(1.0, max(0.0, 1.0 - (y - LANDED_Y) / LANDING_BAND))
             if nearness > 0:

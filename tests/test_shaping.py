@@ -9,7 +9,7 @@ from pipeline.agents import make_training_env, monitored_env
 from pipeline.evaluation import PathKeeping
 from pipeline.lexicon import default_lexicon
 from pipeline.pilot import ScriptedPilot
-from pipeline.regions import LANDED_Y, PAD_X, region_center
+from pipeline.regions import LANDED_Y, PAD_X, REGION_H, REGION_W, region_center
 from pipeline.reward import PathProgress
 from pipeline.shaping import LANDING_BAND, ProgressShaping, Shaping
 
@@ -35,6 +35,52 @@ def test_reaching_a_waypoint_never_makes_the_path_left_longer():
         before = progress.remaining_distance(x, y)
         assert progress.update(region)
         assert progress.remaining_distance(x, y) <= before + 1e-9
+
+
+def test_on_a_diagonal_leg_the_path_left_may_go_through_the_shared_corner():
+    progress = PathProgress(PATH)
+    x, y = 12.0, 11.5  # top center, the target top right: a leg along the row
+    assert progress.shared_corner() is None
+    assert progress.remaining_distance(x, y, through_corner=1.0) == progress.remaining_distance(x, y)
+    progress.update("top right")
+    progress.update("middle right")  # the target now bottom center (the pad): row and column change
+    corner = (2 * REGION_W, REGION_H)
+    assert progress.shared_corner() == pytest.approx(corner)
+    x, y = 16.0, 6.0
+    straight = math.dist((x, y), (PAD_X, LANDED_Y))
+    through = math.dist((x, y), corner) + math.dist(corner, (PAD_X, LANDED_Y))
+    assert progress.remaining_distance(x, y) == pytest.approx(straight)
+    assert progress.remaining_distance(x, y, through_corner=1.0) == pytest.approx(through)
+    quarter = straight + 0.25 * (through - straight)
+    assert progress.remaining_distance(x, y, through_corner=0.25) == pytest.approx(quarter)
+
+
+def test_through_the_corners_reaching_a_waypoint_never_makes_the_path_left_longer():
+    progress = PathProgress(LEXICON.parse("top center, middle left, bottom center"))  # two diagonal legs
+    for x, y, region in [(6.0, 8.0, "middle left"), (7.0, 4.0, "bottom center")]:
+        assert progress.shared_corner() is not None
+        before = progress.remaining_distance(x, y, through_corner=1.0)
+        assert progress.update(region)
+        assert progress.remaining_distance(x, y, through_corner=1.0) <= before + 1e-9
+
+
+def test_corner_shaping_sums_to_minus_phi_s0_and_changes_the_diagonal_legs_terms():
+    gamma, flights = 0.99, {}
+    for corner in (0.0, 1.0):
+        env = shaped(gym.make("GuidedLunarLander-v0"), coef=10.0, gamma=gamma, corner=corner)
+        env.reset(seed=0, options={"instruction": PATH})
+        x0, y0 = env.unwrapped.lander.position
+        phi_start = -10.0 * PathProgress(PATH).remaining_distance(x0, y0, corner)
+        assert env.potential() == pytest.approx(phi_start)
+        _, shaping, _, info = fly_pilot(env)
+        assert info["is_success"]
+        assert discounted(shaping, gamma) == pytest.approx(-phi_start, rel=1e-9)
+        flights[corner] = shaping
+    # The pilot flies the same flight; the terms differ only on the diagonal leg (middle right -> pad).
+    assert len(flights[0.0]) == len(flights[1.0]) and flights[0.0] != pytest.approx(flights[1.0])
+    for corner in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="corner"):
+            Shaping(corner=corner)
 
 
 def fly_pilot(env, seed=0):

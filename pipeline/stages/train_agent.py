@@ -244,6 +244,7 @@ def train(curriculum: str, progress=None) -> Path:
         training.shaping_form,
         training.step_penalty,
         training.off_path_penalty,
+        training.corner_shaping,
     )
     away_start = params.away_starts.get(curriculum, 0.0)
     # Everything that defines the run: a checkpoint of another run is not resumed.
@@ -257,6 +258,7 @@ def train(curriculum: str, progress=None) -> Path:
         **({"touchdown_shaping": training.touchdown_shaping} if training.touchdown_shaping else {}),
         **({"step_penalty": training.step_penalty} if training.step_penalty != 1.0 else {}),
         **({"off_path_penalty": training.off_path_penalty} if training.off_path_penalty else {}),
+        **({"corner_shaping": training.corner_shaping} if training.corner_shaping else {}),
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,

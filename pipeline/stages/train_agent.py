@@ -272,7 +272,8 @@ def train(curriculum: str, progress=None) -> Path:
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)
-    if restore_finished(checkpoints, run, {"model": out, "report": report}):
+    kept = {"model": out, "report": report}  # what a finished training leaves a copy of
+    if restore_finished(checkpoints, run, kept):
         print(f"train_agent: {curriculum} had finished in a run of the stage that was stopped: its outputs restored")
         if progress:
             progress.put((curriculum, steps))
@@ -345,7 +346,7 @@ def train(curriculum: str, progress=None) -> Path:
         }
     )
     (out / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
-    keep_finished(checkpoints, run, {"model": out, "report": report})
+    keep_finished(checkpoints, run, kept)
     print(f"train_agent: {params.algo} on {curriculum}, {model.num_timesteps} steps in {wall:.0f} s: {final}")
     return checkpoints
 

@@ -408,7 +408,7 @@ def test_a_stage_killed_after_a_curriculum_finished_does_not_train_it_again(proj
 
     output = run(stage, copy, extra_env={"GUIDED_LANDER_JOBS": "1"})
     assert f"{first} had finished in a run of the stage that was stopped: its outputs restored" in output, output
-    trained = [c for c in ("telugu", "multi", "generated") if f"train_agent: sac on {c}," in output]
+    trained = [c for c in ("telugu", "multi", "generated") if re.search(rf"train_agent: \w+ on {c}, ", output)]
     assert sorted(trained) == sorted({"telugu", "multi", "generated"} - {first}), output
     assert (copy / "models/agents" / first / "agent.json").read_bytes() == kept["record"]
     parameters, final, curves = training_outcome(copy, first)

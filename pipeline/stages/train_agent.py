@@ -244,6 +244,7 @@ def train(curriculum: str, progress=None) -> Path:
         training.shaping_form,
         training.step_penalty,
         training.off_path_penalty,
+        training.corner_shaping,
     )
     away_start = params.away_starts.get(curriculum, 0.0)
     # Everything that defines the run: a checkpoint of another run is not resumed.
@@ -257,6 +258,7 @@ def train(curriculum: str, progress=None) -> Path:
         **({"touchdown_shaping": training.touchdown_shaping} if training.touchdown_shaping else {}),
         **({"step_penalty": training.step_penalty} if training.step_penalty != 1.0 else {}),
         **({"off_path_penalty": training.off_path_penalty} if training.off_path_penalty else {}),
+        **({"corner_shaping": training.corner_shaping} if training.corner_shaping else {}),
         "shaping_gamma": gamma,
         "shaping_form": training.shaping_form,
         "part_way": training.part_way,
@@ -270,7 +272,8 @@ def train(curriculum: str, progress=None) -> Path:
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)
-    if restore_finished(checkpoints, run, {"model": out, "report": report}):
+    kept = {"model": out, "report": report}  # what a finished training leaves a copy of
+    if restore_finished(checkpoints, run, kept):
         print(f"train_agent: {curriculum} had finished in a run of the stage that was stopped: its outputs restored")
         if progress:
             progress.put((curriculum, steps))
@@ -343,7 +346,7 @@ def train(curriculum: str, progress=None) -> Path:
         }
     )
     (out / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
-    keep_finished(checkpoints, run, {"model": out, "report": report})
+    keep_finished(checkpoints, run, kept)
     print(f"train_agent: {params.algo} on {curriculum}, {model.num_timesteps} steps in {wall:.0f} s: {final}")
     return checkpoints
 

@@ -169,10 +169,10 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
     )
 
 
-def _encoder_dir(folder: str) -> str:
-    """``folder`` if it holds trained encoders, else a temporary untrained set (same cost per step)."""
+def _scratch_encoders(config=None) -> str:
+    """A temporary folder of untrained encoders (``EncoderConfig()`` unless ``config``): a step
+    costs what it costs with trained ones of the same shape."""
     import tempfile
-    from pathlib import Path
 
     import torch
 
@@ -180,14 +180,19 @@ def _encoder_dir(folder: str) -> str:
     from pipeline.lexicon import default_lexicon
     from pipeline.regions import REGIONS
 
-    if (Path(folder) / "weights.pt").exists():
-        return folder
     lexicon = default_lexicon()
     texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
     torch.manual_seed(0)
     scratch = tempfile.mkdtemp(prefix="bench-encoders-")
-    BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).save(scratch)
+    BimodalEncoder(config or EncoderConfig(), CharVocabulary.from_texts(texts)).save(scratch)
     return scratch
+
+
+def _encoder_dir(folder: str) -> str:
+    """``folder`` if it holds trained encoders, else a temporary untrained set (same cost per step)."""
+    from pathlib import Path
+
+    return folder if (Path(folder) / "weights.pt").exists() else _scratch_encoders()
 
 
 def _vec_stepper(venv, seed: int) -> Callable[[int], float]:
@@ -251,6 +256,9 @@ def guided_step_costs(guidance, steps: int, seed: int = 0) -> dict[str, float]:
 LEARNING_STARTS = 200  # random steps before SAC's and DDPG's first gradient step, taken before timing
 OFF_POLICY = ("sac", "ddpg")
 PPO_ROLLOUT_STEPS = 64  # per env; PPO's learning cost per env step does not depend on it (n_epochs / batch_size)
+# PPO's candidate for a cheaper guided step, timed untrained: frames averaged to 20 x 30 (a tenth of
+# today's pixels) and half the channels; training such encoders and agents is another matter.
+CHEAP_CNN = {"downsample": 10, "channels": (8, 16, 16)}
 
 
 def _learner_stepper(model) -> Callable[[int], float]:
@@ -304,6 +312,7 @@ def bench_agents(
     from stable_baselines3.common.env_util import make_vec_env
 
     from pipeline.agents import make_model, make_training_env
+    from pipeline.encoders import EncoderConfig
     from pipeline.guidance import Guidance, GuidedObservation
     from pipeline.machine import use_torch_threads
 
@@ -357,15 +366,20 @@ def bench_agents(
     ppo_models = {"plain": ppo_plain}
     for workers, env in ppo_envs_stepped.items():
         ppo_models[workers] = make_model("ppo", replace(ppo_settings, workers=workers), env, 0)
+    cheap = Guidance(_scratch_encoders(EncoderConfig(**CHEAP_CNN)))
+    cheap_env = make_training_env(languages, ppo_envs, cheap, 0, workers=ppo_settings.workers)
+    ppo_models["cheap"] = make_model("ppo", ppo_settings, cheap_env, 0)
     for model in ppo_models.values():
         model.learn(rollout)
     ppo = measure({name: _learner_stepper(model) for name, model in ppo_models.items()}, 2 * rollout, rounds)
 
     # PPO's ceiling in one process with this CNN: a guided step costs at least a plain one plus the CNN's share.
     images = np.stack([guidance.image(env) for env in ppo_envs_stepped[1].get_attr("unwrapped")])
-    for env in ppo_envs_stepped.values():
+    cheap_images = np.stack([cheap.image(env) for env in ppo_envs_stepped[1].get_attr("unwrapped")])
+    for env in [*ppo_envs_stepped.values(), cheap_env]:
         env.close()  # the workers' processes
     cnn = seconds_per_call(lambda: guidance.model.embed_downsampled(images), 100) / ppo_envs
+    cheap_cnn = seconds_per_call(lambda: cheap.model.embed_downsampled(cheap_images), 100) / ppo_envs
     ppo_ceiling = (1 / ppo["plain"]) / (1 / ppo["plain"] + cnn)
 
     costs = guided_step_costs(guidance, steps)
@@ -413,10 +427,14 @@ def bench_agents(
             f"{ppo[workers]:,.0f} | {ppo[workers] / ppo['plain']:.2f} |"
             for workers, where in ppo_where.items()
         ),
+        f"| {ppo_settings.backend}, guided observations, a cheaper CNN (untrained: {CHEAP_CNN['downsample']}x "
+        f"downsampled, channels {list(CHEAP_CNN['channels'])}), in {ppo_settings.workers} env worker processes | "
+        f"{ppo['cheap']:,.0f} | {ppo['cheap'] / ppo['plain']:.2f} |",
         "",
         f"PPO's ceiling in one process with this CNN: a batch of {ppo_envs} frames costs {cnn * 1e6:,.0f} us a "
-        f"frame, so with every other part of a guided step as cheap as a plain step the ratio would be "
-        f"{ppo_ceiling:.2f}. Configured: `ppo.workers` {ppo_settings.workers}.",
+        f"frame ({cheap_cnn * 1e6:,.0f} us with the cheaper one), so with every other part of a guided step as "
+        f"cheap as a plain step the ratio would be {ppo_ceiling:.2f}. Configured: `ppo.workers` "
+        f"{ppo_settings.workers}.",
         "",
         f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
         "|---|---:|",

@@ -24,6 +24,8 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
         *(f"guided + embeddings, 16 envs (PPO's), {where}" for where in PPO_WHERE),
         "sb3, LunarLanderContinuous-v3",
         *(f"sb3, guided observations (batched CNN), {where}" for where in PPO_WHERE),
+        "sb3, guided observations, a cheaper CNN (untrained: 10x downsampled, channels [8, 16, 16]), "
+        "in 2 env worker processes",
     ]:
         assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
     assert "1 thread(s), as training" in table
@@ -36,8 +38,10 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     costs = {name: float(rows[name].split("|")[2].replace(",", "")) for name in [*parts, "all"]}
     assert all(costs[part] >= 0 for part in parts) and costs["CNN forward"] > 0
     assert abs(sum(costs[part] for part in parts) - costs["all"]) <= len(parts)  # each row rounded
-    ceiling = re.search(r"a batch of 16 frames costs ([\d,]+) us a frame, .* the ratio would be (\d\.\d\d)\.", table)
+    ceiling = re.search(r"a batch of 16 frames costs ([\d,]+) us a frame .* the ratio would be (\d\.\d\d)\.", table)
     assert ceiling and float(ceiling[1].replace(",", "")) > 0 and 0 < float(ceiling[2]) < 1
+    cheaper = re.search(r"\(([\d,]+) us with the cheaper one\)", table)
+    assert cheaper and float(cheaper[1].replace(",", "")) > 0
 
 
 def test_evaluate_benchmark_flies_both_ways_and_reports_the_ratio(tmp_path):

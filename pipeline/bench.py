@@ -59,6 +59,10 @@ def env_variants(seed: int = 0) -> dict[str, Callable[[int], float]]:
     return {
         "LunarLanderContinuous-v3 (plain)": _stepper("LunarLanderContinuous-v3", None, seed),
         "GuidedLunarLander-v0, no frames": _stepper("GuidedLunarLander-v0", None, seed),
+        # Made to render, the env keeps its engine particles as Box2D bodies (frames show them).
+        "GuidedLunarLander-v0, no frames, engine particles": _stepper(
+            "GuidedLunarLander-v0", None, seed, render_mode="rgb_array"
+        ),
         "GuidedLunarLander-v0 + 200x300 frame (OpenCV)": _stepper(
             "GuidedLunarLander-v0", lambda e: e.render(), seed, render_mode="rgb_array"
         ),

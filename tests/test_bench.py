@@ -2,10 +2,25 @@
 
 import re
 
-from pipeline.bench import bench_agents, bench_evaluate
+from pipeline.bench import bench_agents, bench_env, bench_evaluate
 
 # PPO's envs in one process and in the default params' 2 env workers (``ppo.workers``).
 PPO_WHERE = ("in the learner's process", "in 2 env worker processes")
+
+
+def test_env_benchmark_reports_each_variant_with_its_ratio():
+    table = bench_env(steps=20, rounds=1)
+    rows = {line.split("|")[1].strip(): line for line in table.splitlines() if line.startswith("| ")}
+    for name in [
+        "LunarLanderContinuous-v3 (plain)",
+        "GuidedLunarLander-v0, no frames",
+        "GuidedLunarLander-v0, no frames, engine particles",
+        "GuidedLunarLander-v0 + 200x300 frame (OpenCV)",
+        "GuidedLunarLander-v0 + Gymnasium render + resize",
+    ]:
+        assert re.fullmatch(r"\| .+ \| [\d,]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
+    assert rows["LunarLanderContinuous-v3 (plain)"].endswith("| 1.00 |")
+    assert re.fullmatch(r"\| speed-up \| \d+\.\dx \|", rows["speed-up"])
 
 
 def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):

@@ -103,7 +103,7 @@ def test_the_readme_quotes_the_committed_metrics():
 
 SEEDS_FILE = "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
 SUMMARY_FILE = "reports/summary.json"
-# `dvc exp show --json` of the other algorithms' runs (seed 0): today's defaults but `algo`.
+# `dvc exp show --json` of the other algorithms' runs: today's defaults but `algo` (and the seed).
 ALGORITHMS_FILE = "reports/algorithms.json"
 
 
@@ -136,15 +136,21 @@ def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed(d
         assert runs[0][1][curriculum] == committed_metrics
 
 
-def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_changed(default_params_document):
+def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_and_seed_changed(
+    default_params_document,
+):
     committed = default_params_document
     runs = evaluated_runs(read(ALGORITHMS_FILE))
     assert runs, "no run of another algorithm"
+    seeds: dict[str, list[int]] = {}
     for name, _, params in runs:
         assert params["algo"] != committed["algo"], f"{name} is the default algorithm's"
         # Each run against the defaults with its algorithm selected: tuning DDPG does not date PPO's run.
-        selected = trained_with({**committed, "algo": params["algo"]})
-        assert trained_with(params) == selected, f"{name} differs from the defaults in more than the algorithm"
+        selected = trained_with({**committed, "algo": params["algo"], "seed": params["seed"]})
+        assert trained_with(params) == selected, f"{name} differs from the defaults in more than algorithm and seed"
+        seeds.setdefault(params["algo"], []).append(params["seed"])
+    for algo, ran in seeds.items():
+        assert sorted(ran) == list(range(len(ran))), f"{algo}: seeds 0, 1, ... once each, none left out: {ran}"
 
 
 def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it():

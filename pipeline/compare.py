@@ -158,19 +158,26 @@ def runs_by_algo(document) -> dict[str, tuple[str, dict[str, dict], dict]]:
     return chosen
 
 
+def trained_with(params: dict) -> dict:
+    """The params a run trains and evaluates with: the other algorithms' sections left out, as the
+    stages leave them out (``${algo}`` in dvc.yaml), so that tuning SAC does not date a PPO run."""
+    return {key: value for key, value in params.items() if key not in ALGOS or key == params["algo"]}
+
+
 def _by_seed(document, condition: str = AGENT) -> tuple[dict[str, dict[int, dict[str, dict]]], list[str]]:
     """Algorithm -> seed -> curriculum -> suite metrics, and the runs left out (by name).
 
     For ``dvc exp run --queue -S seed=0,1,2,3,4``: each seed is a whole pipeline (data, encoders,
     agents), so the spread is that of the entire method. A seed met twice counts once (the first run).
     Per algorithm, the first run's params are the reference: a run whose params differ in anything
-    but ``seed`` (other steps, shaping, ...) measures another setting and is left out, by name.
+    but ``seed`` (other steps, shaping, ...) measures another setting and is left out, by name; the
+    other algorithms' sections do not count (:func:`trained_with`).
     """
     by_algo: dict[str, dict[int, dict[str, dict]]] = {}
     reference: dict[str, dict] = {}
     left_out: list[str] = []
     for name, evaluations, params in evaluated_runs(document, condition):
-        algo, setting = params["algo"], {k: v for k, v in params.items() if k != "seed"}
+        algo, setting = params["algo"], {k: v for k, v in trained_with(params).items() if k != "seed"}
         if reference.setdefault(algo, setting) != setting:
             left_out.append(name)
             continue

@@ -167,6 +167,17 @@ def test_seed_summary_leaves_out_runs_with_other_settings():
     assert "Left out, their params differ in more than the seed: exp-seed2." in summary_markdown(summary)
 
 
+def test_seed_summary_ignores_the_other_algorithms_sections():
+    # The stages read only the selected algorithm's section (`${algo}` in dvc.yaml): retuning PPO
+    # leaves SAC's seeds one setting.
+    runs = seeded_runs([(100.0, 1.0), (200.0, 1.0), (300.0, 1.0)])
+    runs[2]["data"]["params"]["params.yaml"]["data"]["ppo"] = {"n_envs": 8}
+    summary = summary_document(runs)
+    assert summary["sac"]["telugu"]["unseen_telugu"]["seeds"] == [0, 1, 2] and "left_out" not in summary
+    runs[2]["data"]["params"]["params.yaml"]["data"]["sac"] = {"n_envs": 8}
+    assert summary_document(runs)["left_out"] == ["exp-seed2"]
+
+
 def trial_document() -> list[dict]:
     """A commit whose own run has the default params, and a trial queued on it: three seeds with
     ``training.pilot_steps`` changed, named ``trial-seed<s>``, beside an unrelated experiment."""

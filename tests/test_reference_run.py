@@ -16,6 +16,7 @@ from pipeline.compare import (
     runs_by_algo,
     summary_document,
     summary_markdown,
+    trained_with,
 )
 from pipeline.evaluation import ABLATIONS, HOLDOUT, SUMMARY_KEYS
 from pipeline.params import ALGOS, load_params
@@ -110,12 +111,6 @@ ALGORITHMS_FILE = "reports/algorithms.json"
 # Keys params.yaml gained after the committed seeds ran, with the value that trains as before they existed.
 # None since the seeds of today's defaults; e.g. {("training", "pilot_steps"): 0}.
 ADDED_SINCE_THE_SEEDS: dict[tuple[str, str], object] = {}
-
-
-def trained_with(params: dict) -> dict:
-    """The params a run trains and evaluates with: the other algorithms' sections left out, as the
-    stages leave them out (``${algo}`` in dvc.yaml), so that tuning PPO does not date SAC's seeds."""
-    return {key: value for key, value in params.items() if key not in ALGOS or key == params["algo"]}
 
 
 def test_the_committed_seeds_are_the_default_params_with_only_the_seed_changed(default_params_document):

@@ -10,6 +10,7 @@ import time
 from collections.abc import Callable
 from dataclasses import replace
 from statistics import median
+from typing import TYPE_CHECKING
 
 import cv2
 import gymnasium as gym
@@ -20,6 +21,9 @@ import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.machine import machine_description
 from pipeline.params import BACKENDS, HYPERPARAMETERS, AlgoParams, load_params
 from pipeline.render import FRAME_H, FRAME_W
+
+if TYPE_CHECKING:  # imported where used: torch loads only for the benchmarks that need it
+    from pipeline.encoders import EncoderConfig
 
 
 def _stepper(env_id: str, frames: Callable[[gym.Env], object] | None, seed: int, **kwargs) -> Callable[[int], float]:
@@ -142,14 +146,11 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
     import torch
 
     from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
-    from pipeline.lexicon import default_lexicon
-    from pipeline.regions import REGIONS
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        lexicon = default_lexicon()
-        texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+        texts = _lexicon_phrases()
         torch.manual_seed(seed)
         model = BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).eval()
         frames = np.random.default_rng(seed).integers(0, 256, size=(16, FRAME_H, FRAME_W, 3), dtype=np.uint8)
@@ -173,7 +174,16 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
     )
 
 
-def _scratch_encoders(config=None) -> str:
+def _lexicon_phrases() -> list[str]:
+    """Every phrase of the lexicon (each region in each language): the untrained encoders' vocabulary."""
+    from pipeline.lexicon import default_lexicon
+    from pipeline.regions import REGIONS
+
+    lexicon = default_lexicon()
+    return [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+
+
+def _scratch_encoders(config: EncoderConfig | None = None) -> str:
     """A temporary folder of untrained encoders (``EncoderConfig()`` unless ``config``): a step
     costs what it costs with trained ones of the same shape."""
     import tempfile
@@ -181,14 +191,10 @@ def _scratch_encoders(config=None) -> str:
     import torch
 
     from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
-    from pipeline.lexicon import default_lexicon
-    from pipeline.regions import REGIONS
 
-    lexicon = default_lexicon()
-    texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
     torch.manual_seed(0)
     scratch = tempfile.mkdtemp(prefix="bench-encoders-")
-    BimodalEncoder(config or EncoderConfig(), CharVocabulary.from_texts(texts)).save(scratch)
+    BimodalEncoder(config or EncoderConfig(), CharVocabulary.from_texts(_lexicon_phrases())).save(scratch)
     return scratch
 
 

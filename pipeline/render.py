@@ -55,9 +55,12 @@ def area_downsample(frame: np.ndarray, factor: int) -> np.ndarray:
     return cv2.resize(frame, (width, height), interpolation=cv2.INTER_AREA)
 
 
-def particle_color(ttl: float) -> tuple[int, int, int]:
-    """Gymnasium's colour of an engine particle with ``ttl`` life left (red fading to grey)."""
-    return (int(max(0.2, 0.15 + ttl) * 255), int(max(0.2, 0.5 * ttl) * 255), int(max(0.2, 0.5 * ttl) * 255))
+def particle_colors(ttl: np.ndarray) -> list[tuple[int, int, int]]:
+    """Gymnasium's colours of engine particles with ``ttl`` life left (red fading to grey), for all
+    of them at once: Gymnasium's float arithmetic, truncated as its ``int()`` truncates."""
+    red = (np.maximum(0.2, 0.15 + ttl) * 255).astype(np.int64).tolist()
+    rest = (np.maximum(0.2, 0.5 * ttl) * 255).astype(np.int64).tolist()
+    return list(zip(red, rest, rest, strict=True))
 
 
 class FrameRenderer:
@@ -69,7 +72,7 @@ class FrameRenderer:
     def __init__(self, grid: bool = True) -> None:
         self.grid = grid
         self._background: np.ndarray | None = None
-        self._terrain_key: tuple | None = None
+        self._terrain: list | None = None  # the sky polygons the background was drawn from
         self._polygons: dict[int, tuple] = {}  # id(body) -> (body, local polygons)
         self._flags: list[tuple] = []  # the episode's flags: (pole foot, pole top, cloth polygon)
         self._flag_boxes: list[tuple] = []  # the pixels each may touch: (lowest, highest) x, y
@@ -77,16 +80,15 @@ class FrameRenderer:
 
     def background(self, env: LunarLander) -> np.ndarray:
         """Sky and ground of the current episode (cached while the terrain stays)."""
-        # Keyed by the terrain's heights: a new episode's list of polygons may reuse the old id().
-        key = tuple(poly[0][1] for poly in env.sky_polys)
-        if key != self._terrain_key:
+        # Each reset makes a new list of sky polygons; holding the old one keeps its id() from reuse.
+        if env.sky_polys is not self._terrain:
             frame = np.empty(FRAME_SHAPE, dtype=np.uint8)
             frame[:] = SKY
             ground = [poly[0] for poly in env.sky_polys] + [env.sky_polys[-1][1]]
             ground += [(ground[-1][0], 0.0), (ground[0][0], 0.0)]
             cv2.fillPoly(frame, [_to_pixels(np.array(ground))], GROUND, cv2.LINE_AA, SUBPIXEL_BITS)
             self._background = frame
-            self._terrain_key = key
+            self._terrain = env.sky_polys
             self._polygons.clear()  # a new episode has new bodies
             self._flags = self._flag_shapes(env)
             self._flag_boxes = [self._flag_box(flag) for flag in self._flags]
@@ -117,54 +119,73 @@ class FrameRenderer:
         return shapes
 
     @staticmethod
-    def _flag_box(flag: tuple) -> tuple[np.ndarray, np.ndarray]:
+    def _flag_box(flag: tuple) -> tuple[tuple[int, int], tuple[int, int]]:
         """The pixels a flag of :meth:`_flag_shapes` may touch: its lowest and highest (x, y)."""
         (px, py), (_, ty), cloth = flag
         low = np.minimum(cloth.min(axis=0) >> SUBPIXEL_BITS, (px, ty)) - DRAW_MARGIN
         high = np.maximum(cloth.max(axis=0) >> SUBPIXEL_BITS, (px, py)) + DRAW_MARGIN
-        return low, high
+        return tuple(low.tolist()), tuple(high.tolist())
 
-    def _moving(self, env: LunarLander) -> tuple[list[tuple], list[tuple], np.ndarray | None]:
-        """What moves, in fixed-point pixels: the particles (centre, colour), the polygons of the
-        lander and its legs in drawing order (pixels, fill, outline), and all their points."""
-        polygons, points = [], []
+    def _moving(self, env: LunarLander) -> tuple[np.ndarray | None, list[tuple], list[tuple[int, int, int]]]:
+        """What moves, in fixed-point pixels: every point (the vertices of the lander's and its legs'
+        polygons, then the engine particles' centres), the polygons in drawing order (first and end
+        index into the points, fill, outline) and the particles' colours (their centres: the last
+        points).
+
+        Every point goes through one :func:`_to_pixels` call (elementwise: the same values as a call
+        per polygon) and each Box2D attribute is read once: with a frame every step, the overhead of
+        small numpy calls is most of the renderer's cost (``python -m pipeline bench env``)."""
+        world, polygons, start = [], [], 0
         for body in env.drawlist:
             local, fill, outline = self._local_polygons(body)
             (x, y), angle = body.position, body.angle
             cos, sin = np.cos(angle), np.sin(angle)
             rotation = np.array([[cos, sin], [-sin, cos]])
             for polygon in local:
-                pixels = _to_pixels(polygon @ rotation + (x, y))
-                polygons.append((pixels, fill, outline))
-                points.append(pixels)
-        particles = []
-        if env.particles:  # one conversion for all particles: each Box2D attribute read is slow
-            centres = _to_pixels(np.array([p.position for p in env.particles]))
-            particles = [(c, particle_color(p.ttl)) for c, p in zip(centres, env.particles, strict=True)]
-            points.append(centres)
-        return particles, polygons, np.concatenate(points) if points else None
+                world.append(polygon @ rotation + (x, y))
+                polygons.append((start, start + len(polygon), fill, outline))
+                start += len(polygon)
+        particles = env.particles
+        colours = []
+        if particles:
+            world.append(np.array([tuple(p.position) for p in particles]))
+            colours = particle_colors(np.array([p.ttl for p in particles]))
+        if not world:
+            return None, [], []
+        return _to_pixels(np.concatenate(world) if len(world) > 1 else world[0]), polygons, colours
 
-    def _draw(self, frame: np.ndarray, particles: list, polygons: list, origin: tuple[int, int] = (0, 0)) -> None:
+    def _draw(
+        self,
+        frame: np.ndarray,
+        points: np.ndarray | None,
+        polygons: list[tuple],
+        colours: list[tuple[int, int, int]],
+        origin: tuple[int, int] = (0, 0),
+    ) -> None:
         """Draw what moves (from :meth:`_moving`), then the flags and the grid, over ``frame``: the
         window of the full frame whose top left pixel is ``origin`` (whole-pixel shifts rasterize alike)."""
-        shift = np.array(origin, dtype=np.int32) << SUBPIXEL_BITS
-        for centre, colour in particles:
-            x, y = (centre - shift).tolist()
-            cv2.circle(frame, (x, y), PARTICLE_RADIUS, colour, -1, cv2.LINE_AA, SUBPIXEL_BITS)
-        for pixels, fill, outline in polygons:
-            cv2.fillPoly(frame, [pixels - shift], fill, cv2.LINE_AA, SUBPIXEL_BITS)
-            cv2.polylines(frame, [pixels - shift], True, outline, 1, cv2.LINE_AA, SUBPIXEL_BITS)
+        if points is not None:
+            points = points - (np.array(origin, dtype=np.int32) << SUBPIXEL_BITS)
+            for (x, y), colour in zip(points[len(points) - len(colours) :].tolist(), colours, strict=True):
+                cv2.circle(frame, (x, y), PARTICLE_RADIUS, colour, -1, cv2.LINE_AA, SUBPIXEL_BITS)
+            for first, end, fill, outline in polygons:
+                polygon = [points[first:end]]
+                cv2.fillPoly(frame, polygon, fill, cv2.LINE_AA, SUBPIXEL_BITS)
+                cv2.polylines(frame, polygon, True, outline, 1, cv2.LINE_AA, SUBPIXEL_BITS)
         self._draw_static(frame, origin)  # Gymnasium draws the flags over everything but the grid
 
     def _draw_static(self, frame: np.ndarray, origin: tuple[int, int] = (0, 0)) -> None:
-        """The flags and the grid (what stays within an episode, over the terrain), as :meth:`_draw`."""
+        """The flags and the grid (what stays within an episode, over the terrain), as :meth:`_draw`;
+        a flag that cannot touch the window is not drawn (it would change no pixel of it)."""
         ox, oy = origin
+        height, width = frame.shape[:2]
         shift = np.array(origin, dtype=np.int32) << SUBPIXEL_BITS
-        for (px, py), (tx, ty), cloth in self._flags:
+        for ((px, py), (tx, ty), cloth), (low, high) in zip(self._flags, self._flag_boxes, strict=True):
+            if high[0] < ox or high[1] < oy or low[0] >= ox + width or low[1] >= oy + height:
+                continue
             cv2.line(frame, (px - ox, py - oy), (tx - ox, ty - oy), FLAG_POLE, 1)
             cv2.fillPoly(frame, [cloth - shift], FLAG, cv2.LINE_AA, SUBPIXEL_BITS)
         if self.grid:
-            height, width = frame.shape[:2]
             for column in range(1, len(COLUMNS)):
                 x = round(column * FRAME_W / len(COLUMNS)) - ox
                 if 0 <= x < width:
@@ -177,8 +198,7 @@ class FrameRenderer:
     def __call__(self, env: LunarLander) -> np.ndarray:
         """A new ``uint8`` array of shape :data:`FRAME_SHAPE` showing the env's current state."""
         frame = self.background(env).copy()
-        particles, polygons, _ = self._moving(env)
-        self._draw(frame, particles, polygons)
+        self._draw(frame, *self._moving(env))
         return frame
 
     def downsampled(self, env: LunarLander, factor: int) -> np.ndarray:
@@ -200,34 +220,29 @@ class FrameRenderer:
             self._draw_static(static)
             small_static = self._small_static[factor] = area_downsample(static, factor)
         small = small_static.copy()
-        particles, polygons, points = self._moving(env)
+        points, polygons, colours = self._moving(env)
         if points is None:
             return small
         # The window: whole blocks around what moves (with the margin its edges reach), inside the
         # frame, so that where anything crosses the window's edge it crosses the frame's there too.
-        points = points >> SUBPIXEL_BITS
-        low, high = points.min(axis=0) - DRAW_MARGIN, points.max(axis=0) + DRAW_MARGIN
+        whole = points >> SUBPIXEL_BITS
+        (lx, ly), (hx, hy) = (whole.min(axis=0) - DRAW_MARGIN).tolist(), (whole.max(axis=0) + DRAW_MARGIN).tolist()
         while True:
-            x0, y0 = max(int(low[0]), 0) // factor * factor, max(int(low[1]), 0) // factor * factor
-            x1 = min((int(high[0]) // factor + 1) * factor, FRAME_W)
-            y1 = min((int(high[1]) // factor + 1) * factor, FRAME_H)
+            x0, y0 = max(lx, 0) // factor * factor, max(ly, 0) // factor * factor
+            x1, y1 = min((hx // factor + 1) * factor, FRAME_W), min((hy // factor + 1) * factor, FRAME_H)
             # A flag blends with what is under it: the window holds the whole flag, or none of it.
             reached = [
-                (f_low, f_high)
-                for f_low, f_high in self._flag_boxes
-                if f_low[0] < x1
-                and x0 <= f_high[0]
-                and f_low[1] < y1
-                and y0 <= f_high[1]
-                and ((f_low < low) | (f_high > high)).any()
+                ((fx0, fy0), (fx1, fy1))
+                for (fx0, fy0), (fx1, fy1) in self._flag_boxes
+                if fx0 < x1 and x0 <= fx1 and fy0 < y1 and y0 <= fy1 and (fx0 < lx or fy0 < ly or fx1 > hx or fy1 > hy)
             ]
             if not reached:
                 break
-            for f_low, f_high in reached:
-                low, high = np.minimum(low, f_low), np.maximum(high, f_high)
+            for (fx0, fy0), (fx1, fy1) in reached:
+                lx, ly, hx, hy = min(lx, fx0), min(ly, fy0), max(hx, fx1), max(hy, fy1)
         if x0 >= x1 or y0 >= y1:  # everything that moves is off screen
             return small
         window = background[y0:y1, x0:x1].copy()
-        self._draw(window, particles, polygons, (x0, y0))
+        self._draw(window, points, polygons, colours, (x0, y0))
         small[y0 // factor : y1 // factor, x0 // factor : x1 // factor] = area_downsample(window, factor)
         return small

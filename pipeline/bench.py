@@ -282,6 +282,34 @@ def _learner_stepper(model) -> Callable[[int], float]:
     return run
 
 
+class PhaseClock:
+    """Seconds an on-policy model spends in the phases of ``learn``: all of it, collecting rollouts
+    (and, within that, its VecEnv's ``step``) and training on them, by timing those methods of the
+    instance (and of its env)."""
+
+    def __init__(self, model) -> None:
+        self.seconds = {"all": 0.0, "collecting": 0.0, "envs' step": 0.0, "training": 0.0}
+        self._time(model, "learn", "all")
+        self._time(model, "collect_rollouts", "collecting")
+        self._time(model.env, "step", "envs' step")
+        self._time(model, "train", "training")
+
+    def _time(self, owner, method: str, phase: str) -> None:
+        inner = getattr(owner, method)
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                self.seconds[phase] += time.perf_counter() - start
+
+        setattr(owner, method, timed)
+
+    def reset(self) -> None:
+        self.seconds = dict.fromkeys(self.seconds, 0.0)
+
+
 def in_backend(settings: AlgoParams, name: str, backend: str) -> AlgoParams:
     """Algorithm ``name``'s ``settings`` trained by ``backend`` instead, less the hyperparameters
     that only the other backend's class takes (SBX's ``qf_learning_rate``): for measuring, and
@@ -381,7 +409,9 @@ def bench_agents(
     ppo_models["cheap"] = make_model("ppo", ppo_settings, cheap_env, 0)
     for model in ppo_models.values():
         model.learn(rollout)
+    clocks = {name: PhaseClock(model) for name, model in ppo_models.items()}
     ppo = measure({name: _learner_stepper(model) for name, model in ppo_models.items()}, 2 * rollout, rounds)
+    timed_steps = 2 * rollout * rounds  # every round of measure() trains each model this many env steps
 
     # PPO's ceiling in one process with this CNN: a guided step costs at least a plain one plus the CNN's share.
     images = np.stack([guidance.image(env) for env in ppo_envs_stepped[1].get_attr("unwrapped")])
@@ -393,6 +423,11 @@ def bench_agents(
     ppo_ceiling = (1 / ppo["plain"]) / (1 / ppo["plain"] + cnn)
 
     costs = guided_step_costs(guidance, steps)
+    ppo_labels = {
+        "plain": "SB3 on the plain lander",
+        **{w: f"guided, {where}" for w, where in ppo_where.items()},
+        "cheap": f"guided, the cheaper CNN, in {ppo_settings.workers} env worker processes",
+    }
     lines = [
         f"Machine: {machine_description()}; torch {torch.__version__} on {torch.get_num_threads()} thread(s), as "
         f"training; {rounds} interleaved rounds, median: {steps} random-action steps per round.",
@@ -440,6 +475,18 @@ def bench_agents(
         f"| {ppo_settings.backend}, guided observations, a cheaper CNN (untrained: {CHEAP_CNN['downsample']}x "
         f"downsampled, channels {list(CHEAP_CNN['channels'])}), in {ppo_settings.workers} env worker processes | "
         f"{ppo['cheap']:,.0f} | {ppo['cheap'] / ppo['plain']:.2f} |",
+        "",
+        "Where the time goes (all rounds): microseconds an env step in each phase of `learn`. The learner's "
+        "part (policy, rollout buffer, updates) is all but the envs' step; it runs in one process.",
+        "",
+        f"| PPO, us an env step | {' | '.join(next(iter(clocks.values())).seconds)} |",
+        "|---|" + "---:|" * len(next(iter(clocks.values())).seconds),
+        *(
+            f"| {ppo_labels[name]} | "
+            + " | ".join(f"{t / timed_steps * 1e6:,.0f}" for t in clock.seconds.values())
+            + " |"
+            for name, clock in clocks.items()
+        ),
         "",
         f"PPO's ceiling in one process with this CNN: a batch of {ppo_envs} frames costs {cnn * 1e6:,.0f} us a "
         f"frame ({cheap_cnn * 1e6:,.0f} us with the cheaper one), so with every other part of a guided step as "

@@ -57,6 +57,15 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     assert ceiling and float(ceiling[1].replace(",", "")) > 0 and 0 < float(ceiling[2]) < 1
     cheaper = re.search(r"\(([\d,]+) us with the cheaper one\)", table)
     assert cheaper and float(cheaper[1].replace(",", "")) > 0
+    # PPO's phases: the envs' step within collecting, collecting and training within all of learn.
+    for name in [
+        "SB3 on the plain lander",
+        *(f"guided, {where}" for where in PPO_WHERE),
+        "guided, the cheaper CNN, in 2 env worker processes",
+    ]:
+        whole, collecting, stepping, training = (float(x.replace(",", "")) for x in rows[name].split("|")[2:6])
+        assert 0 < stepping <= collecting and training > 0, rows[name]
+        assert collecting + training <= whole + 2, rows[name]
 
 
 def test_evaluate_benchmark_flies_both_ways_and_reports_the_ratio(tmp_path):

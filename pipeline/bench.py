@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium.envs.box2d.lunar_lander import LunarLander
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
+from pipeline.lexicon import default_lexicon
 from pipeline.machine import machine_description
 from pipeline.params import BACKENDS, HYPERPARAMETERS, AlgoParams, load_params
 from pipeline.render import FRAME_H, FRAME_W
@@ -150,7 +151,7 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        texts = _lexicon_phrases()
+        texts = default_lexicon().every_phrase()
         torch.manual_seed(seed)
         model = BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).eval()
         frames = np.random.default_rng(seed).integers(0, 256, size=(16, FRAME_H, FRAME_W, 3), dtype=np.uint8)
@@ -174,15 +175,6 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
     )
 
 
-def _lexicon_phrases() -> list[str]:
-    """Every phrase of the lexicon (each region in each language): the untrained encoders' vocabulary."""
-    from pipeline.lexicon import default_lexicon
-    from pipeline.regions import REGIONS
-
-    lexicon = default_lexicon()
-    return [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
-
-
 def _scratch_encoders(config: EncoderConfig | None = None) -> str:
     """A temporary folder of untrained encoders (``EncoderConfig()`` unless ``config``): a step
     costs what it costs with trained ones of the same shape."""
@@ -194,7 +186,7 @@ def _scratch_encoders(config: EncoderConfig | None = None) -> str:
 
     torch.manual_seed(0)
     scratch = tempfile.mkdtemp(prefix="bench-encoders-")
-    BimodalEncoder(config or EncoderConfig(), CharVocabulary.from_texts(_lexicon_phrases())).save(scratch)
+    BimodalEncoder(config or EncoderConfig(), CharVocabulary.from_texts(default_lexicon().every_phrase())).save(scratch)
     return scratch
 
 

@@ -30,7 +30,6 @@ from pipeline.encoders import BimodalEncoder, checksum
 from pipeline.errors import PipelineError
 from pipeline.lexicon import Lexicon, default_lexicon
 from pipeline.pilot import steer
-from pipeline.regions import REGIONS
 from pipeline.render import FRAME_SHAPE
 
 SENSORS = 8
@@ -72,7 +71,7 @@ class Guidance:
         self.embedding_dim = dim
         self.downsample = self.model.config.downsample
         lexicon = lexicon or default_lexicon()
-        self.phrases = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+        self.phrases = lexicon.every_phrase()
         self.phrase_index = {phrase: i for i, phrase in enumerate(self.phrases)}
         self.text_embeddings = self.model.embed_texts(self.phrases)
         self.cache_misses = 0  # phrases embedded after start-up (none for lexicon phrases)

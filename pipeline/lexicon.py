@@ -181,6 +181,10 @@ class Lexicon:
         self.check_languages([language])
         return dict(self._phrases[language])
 
+    def every_phrase(self) -> list[str]:
+        """Every region's phrase in every language: language by language, each in region order."""
+        return [self.phrase(region, language) for language in self.languages for region in REGIONS]
+
     def waypoint(self, text: str) -> Waypoint:
         """Look up one waypoint phrase; an unknown phrase names the closest valid ones."""
         phrase = normalize(text)

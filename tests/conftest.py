@@ -75,11 +75,10 @@ def encoder_dir(tmp_path_factory):
 
     from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
     from pipeline.lexicon import default_lexicon
-    from pipeline.regions import REGIONS
 
     torch.manual_seed(0)
     lexicon = default_lexicon()
-    texts = [lexicon.phrase(r, lang) for lang in lexicon.languages for r in REGIONS]
+    texts = lexicon.every_phrase()
     folder = tmp_path_factory.mktemp("encoders")
     BimodalEncoder(EncoderConfig(), CharVocabulary.from_texts(texts)).save(folder)
     return folder

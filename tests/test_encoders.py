@@ -15,7 +15,7 @@ from pipeline.stages.embedding_report import best_threshold, embedding_metrics
 from pipeline.stages.train_encoders import encoder_config, pair_data, train
 
 LEXICON = default_lexicon()
-ALL_TEXTS = [LEXICON.phrase(r, lang) for lang in LEXICON.languages for r in REGIONS]
+ALL_TEXTS = LEXICON.every_phrase()
 
 
 def random_frames(n: int, seed: int = 0) -> np.ndarray:

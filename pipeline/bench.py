@@ -298,9 +298,6 @@ class PhaseClock:
 
         setattr(owner, method, timed)
 
-    def reset(self) -> None:
-        self.seconds = dict.fromkeys(self.seconds, 0.0)
-
 
 def in_backend(settings: AlgoParams, name: str, backend: str) -> AlgoParams:
     """Algorithm ``name``'s ``settings`` trained by ``backend`` instead, less the hyperparameters

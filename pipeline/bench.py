@@ -279,8 +279,10 @@ class PhaseClock:
     (and, within that, its VecEnv's ``step``) and training on them, by timing those methods of the
     instance (and of its env)."""
 
+    PHASES = ("all", "collecting", "envs' step", "training")
+
     def __init__(self, model) -> None:
-        self.seconds = {"all": 0.0, "collecting": 0.0, "envs' step": 0.0, "training": 0.0}
+        self.seconds = dict.fromkeys(self.PHASES, 0.0)
         self._time(model, "learn", "all")
         self._time(model, "collect_rollouts", "collecting")
         self._time(model.env, "step", "envs' step")
@@ -468,8 +470,8 @@ def bench_agents(
         "Where the time goes (all rounds): microseconds an env step in each phase of `learn`. The learner's "
         "part (policy, rollout buffer, updates) is all but the envs' step; it runs in one process.",
         "",
-        f"| PPO, us an env step | {' | '.join(next(iter(clocks.values())).seconds)} |",
-        "|---|" + "---:|" * len(next(iter(clocks.values())).seconds),
+        f"| PPO, us an env step | {' | '.join(PhaseClock.PHASES)} |",
+        "|---|" + "---:|" * len(PhaseClock.PHASES),
         *(
             f"| {ppo_labels[name]} | "
             + " | ".join(f"{t / timed_steps * 1e6:,.0f}" for t in clock.seconds.values())

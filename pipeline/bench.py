@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import cv2
 import gymnasium as gym
 import numpy as np
+import psutil
 from gymnasium.envs.box2d.lunar_lander import LunarLander
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
@@ -401,7 +402,10 @@ def bench_agents(
     for model in ppo_models.values():
         model.learn(rollout)
     clocks = {name: PhaseClock(model) for name, model in ppo_models.items()}
+    worker_processes = [psutil.Process(p.pid) for p in getattr(ppo_envs_stepped[ppo_settings.workers], "processes", [])]
+    cpu_before = [sum(p.cpu_times()[:2]) for p in worker_processes]
     ppo = measure({name: _learner_stepper(model) for name, model in ppo_models.items()}, 2 * rollout, rounds)
+    worker_seconds = [sum(p.cpu_times()[:2]) - before for p, before in zip(worker_processes, cpu_before, strict=True)]
     timed_steps = 2 * rollout * rounds  # every round of measure() trains each model this many env steps
 
     # PPO's ceiling in one process with this CNN: a guided step costs at least a plain one plus the CNN's share.
@@ -412,6 +416,21 @@ def bench_agents(
     cnn = seconds_per_call(lambda: guidance.model.embed_downsampled(images), 100) / ppo_envs
     cheap_cnn = seconds_per_call(lambda: cheap.model.embed_downsampled(cheap_images), 100) / ppo_envs
     ppo_ceiling = (1 / ppo["plain"]) / (1 / ppo["plain"] + cnn)
+
+    # The workers' compute in PPO's timed rounds (their processes' CPU time): the rest of the envs' step is waiting.
+    workers, side_note = ppo_settings.workers, []
+    if workers > 1:
+        per_step = {name: {k: t / timed_steps for k, t in clock.seconds.items()} for name, clock in clocks.items()}
+        piped = per_step[workers]["envs' step"]
+        busy = [seconds / timed_steps for seconds in worker_seconds]
+        ppo_unpiped = per_step["plain"]["all"] / (per_step[workers]["all"] - piped + max(busy))
+        side_note = [
+            f"PPO's {workers} env workers computed {', '.join(f'{b * 1e6:,.0f}' for b in busy)} us of each env step's "
+            f"{piped * 1e6:,.0f} in the envs' step (their processes' CPU time in the timed rounds); the rest is "
+            f"waiting, for the pipes and for the slower worker. Had the envs' step taken only what the busier worker "
+            f"computes, PPO's guided ratio would be {ppo_unpiped:.2f}.",
+            "",
+        ]
 
     costs = guided_step_costs(guidance, steps)
     ppo_labels = {
@@ -484,6 +503,7 @@ def bench_agents(
         f"cheap as a plain step the ratio would be {ppo_ceiling:.2f}. Configured: `ppo.workers` "
         f"{ppo_settings.workers}.",
         "",
+        *side_note,
         f"| part of a guided step (1 env, {steps} steps, timed in the loop) | microseconds |",
         "|---|---:|",
         *(f"| {part} | {cost:,.0f} |" for part, cost in costs.items()),

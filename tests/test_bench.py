@@ -57,6 +57,15 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     assert ceiling and float(ceiling[1].replace(",", "")) > 0 and 0 < float(ceiling[2]) < 1
     cheaper = re.search(r"\(([\d,]+) us with the cheaper one\)", table)
     assert cheaper and float(cheaper[1].replace(",", "")) > 0
+    # The workers' compute within PPO's envs' step, and PPO's ratio had the envs' step taken only that.
+    workers = re.search(
+        r"PPO's 2 env workers computed ([\d,]+), ([\d,]+) us of each env step's ([\d,]+) in the envs' step .* "
+        r"PPO's guided ratio would be (\d+\.\d\d)\.",
+        table,
+    )
+    assert workers, table
+    first, second, stepping, ratio = (float(x.replace(",", "")) for x in workers.groups())
+    assert 0 < first <= stepping and 0 < second <= stepping and ratio > 0
     # PPO's phases: the envs' step within collecting, collecting and training within all of learn.
     for name in [
         "SB3 on the plain lander",

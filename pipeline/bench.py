@@ -423,12 +423,18 @@ def bench_agents(
         per_step = {name: {k: t / timed_steps for k, t in clock.seconds.items()} for name, clock in clocks.items()}
         piped = per_step[workers]["envs' step"]
         busy = [seconds / timed_steps for seconds in worker_seconds]
-        ppo_unpiped = per_step["plain"]["all"] / (per_step[workers]["all"] - piped + max(busy))
+        learner = per_step[workers]["all"] - piped
+        ppo_unpiped = per_step["plain"]["all"] / (learner + max(busy))
+        # The one-process envs' step split evenly over the workers: every core as fast as one alone, no waiting.
+        alone = per_step[1]["envs' step"]
+        ppo_even = per_step["plain"]["all"] / (learner + alone / workers)
         side_note = [
             f"PPO's {workers} env workers computed {', '.join(f'{b * 1e6:,.0f}' for b in busy)} us of each env step's "
             f"{piped * 1e6:,.0f} in the envs' step (their processes' CPU time in the timed rounds); the rest is "
             f"waiting, for the pipes and for the slower worker. Had the envs' step taken only what the busier worker "
-            f"computes, PPO's guided ratio would be {ppo_unpiped:.2f}.",
+            f"computes, PPO's guided ratio would be {ppo_unpiped:.2f}; had each worker stepped its share as fast as "
+            f"the learner's process steps all {ppo_envs} envs ({alone * 1e6:,.0f} us an env step), "
+            f"with no waiting at all, {ppo_even:.2f}.",
             "",
         ]
 

@@ -60,12 +60,15 @@ def test_agents_benchmark_reports_each_variant_with_its_ratio(tmp_path):
     # The workers' compute within PPO's envs' step, and PPO's ratio had the envs' step taken only that.
     workers = re.search(
         r"PPO's 2 env workers computed ([\d,]+), ([\d,]+) us of each env step's ([\d,]+) in the envs' step .* "
-        r"PPO's guided ratio would be (\d+\.\d\d)\.",
+        r"PPO's guided ratio would be (\d+\.\d\d); had each worker stepped its share as fast as the learner's "
+        r"process steps all 16 envs \(([\d,]+) us an env step\), with no waiting at all, (\d+\.\d\d)\.",
         table,
     )
     assert workers, table
-    first, second, stepping, ratio = (float(x.replace(",", "")) for x in workers.groups())
-    assert 0 < first <= stepping and 0 < second <= stepping and ratio > 0
+    first, second, stepping, ratio, alone, even = (float(x.replace(",", "")) for x in workers.groups())
+    assert 0 < first <= stepping and 0 < second <= stepping and ratio > 0 and alone > 0 and even > 0
+    assert stepping == float(rows["guided, in 2 env worker processes"].split("|")[4].replace(",", ""))
+    assert alone == float(rows["guided, in the learner's process"].split("|")[4].replace(",", ""))
     # PPO's phases: the envs' step within collecting, collecting and training within all of learn.
     for name in [
         "SB3 on the plain lander",

@@ -1,6 +1,7 @@
 """The committed reference run: its metrics files have the schema the stages write, and the README
 quotes them and the seed summary exactly (values are not checked: they are what the runs gave)."""
 
+import itertools
 import json
 import re
 
@@ -23,6 +24,7 @@ from pipeline.params import ALGOS, load_params
 from pipeline.suites import SEEN
 
 PARAMS = load_params(ROOT / "params.yaml")
+FINGERPRINT_ATOL = 1e-6  # float32 rounding of actions in [-1, 1] on another CPU
 
 
 def read(path: str) -> dict | list:
@@ -204,7 +206,13 @@ def test_the_shipped_agents_act_as_the_trained_ones():
     from pipeline.shipped import ENCODERS, MANIFEST, SHIPPED, fingerprint_actions
 
     manifest = read(f"{SHIPPED.as_posix()}/{MANIFEST}")
-    for curriculum, shipped in manifest["agents"].items():
+    recorded = {name: np.array(shipped["fingerprint"]["actions"]) for name, shipped in manifest["agents"].items()}
+    for curriculum in recorded:
         model, _, _ = load_agent(ROOT / SHIPPED / curriculum, ROOT / SHIPPED / ENCODERS)
-        np.testing.assert_array_equal(fingerprint_actions(model), np.array(shipped["fingerprint"]["actions"]))
+        # The fingerprint was taken on the machine that shipped the agents; another CPU's kernels may
+        # round an action's last bit otherwise (an AMD EPYC does one of 32 by 1.2e-7 against the Intel
+        # Xeon's), while any other agent acts differently by orders of magnitude more (checked below).
+        np.testing.assert_allclose(fingerprint_actions(model), recorded[curriculum], rtol=0, atol=FINGERPRINT_ATOL)
         assert (ROOT / SHIPPED / curriculum / "model.zip").stat().st_size < 2_000_000
+    for first, second in itertools.combinations(recorded.values(), 2):
+        assert np.abs(first - second).max() > 1000 * FINGERPRINT_ATOL

@@ -407,6 +407,7 @@ def bench_agents(
     ppo = measure({name: _learner_stepper(model) for name, model in ppo_models.items()}, 2 * rollout, rounds)
     worker_seconds = [sum(p.cpu_times()[:2]) - before for p, before in zip(worker_processes, cpu_before, strict=True)]
     timed_steps = 2 * rollout * rounds  # every round of measure() trains each model this many env steps
+    per_step = {name: {phase: t / timed_steps for phase, t in clock.seconds.items()} for name, clock in clocks.items()}
 
     # PPO's ceiling in one process with this CNN: a guided step costs at least a plain one plus the CNN's share.
     images = np.stack([guidance.image(env) for env in ppo_envs_stepped[1].get_attr("unwrapped")])
@@ -420,7 +421,6 @@ def bench_agents(
     # The workers' compute in PPO's timed rounds (their processes' CPU time): the rest of the envs' step is waiting.
     workers, side_note = ppo_settings.workers, []
     if workers > 1:
-        per_step = {name: {k: t / timed_steps for k, t in clock.seconds.items()} for name, clock in clocks.items()}
         piped = per_step[workers]["envs' step"]
         busy = [seconds / timed_steps for seconds in worker_seconds]
         learner = per_step[workers]["all"] - piped
@@ -498,10 +498,8 @@ def bench_agents(
         f"| PPO, us an env step | {' | '.join(PhaseClock.PHASES)} |",
         "|---|" + "---:|" * len(PhaseClock.PHASES),
         *(
-            f"| {ppo_labels[name]} | "
-            + " | ".join(f"{t / timed_steps * 1e6:,.0f}" for t in clock.seconds.values())
-            + " |"
-            for name, clock in clocks.items()
+            f"| {ppo_labels[name]} | " + " | ".join(f"{t * 1e6:,.0f}" for t in per_step[name].values()) + " |"
+            for name in clocks
         ),
         "",
         f"PPO's ceiling in one process with this CNN: a batch of {ppo_envs} frames costs {cnn * 1e6:,.0f} us a "

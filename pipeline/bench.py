@@ -178,7 +178,10 @@ def bench_encoders(repeats: int = 300, seed: int = 0) -> str:
 
 def _scratch_encoders(config: EncoderConfig | None = None) -> str:
     """A temporary folder of untrained encoders (``EncoderConfig()`` unless ``config``): a step
-    costs what it costs with trained ones of the same shape."""
+    costs what it costs with trained ones of the same shape. Removed when the process exits (env
+    worker processes load it while the benchmark runs)."""
+    import atexit
+    import shutil
     import tempfile
 
     import torch
@@ -187,6 +190,7 @@ def _scratch_encoders(config: EncoderConfig | None = None) -> str:
 
     torch.manual_seed(0)
     scratch = tempfile.mkdtemp(prefix="bench-encoders-")
+    atexit.register(shutil.rmtree, scratch, ignore_errors=True)
     BimodalEncoder(config or EncoderConfig(), CharVocabulary.from_texts(default_lexicon().every_phrase())).save(scratch)
     return scratch
 

@@ -87,3 +87,16 @@ def test_evaluate_benchmark_flies_both_ways_and_reports_the_ratio(tmp_path):
         assert re.fullmatch(r"\| .+ \| [\d,.]+ \| \d+\.\d\d \|", rows[name]), rows.get(name)
     assert "an untrained SAC model" in table and "9 episodes of the telugu seen suite" in table
     assert re.fullmatch(r"evaluate 16 at once / 1 at a time: \d+\.\d\d", table.splitlines()[-1])
+
+
+def test_untrained_encoders_of_a_benchmark_are_removed_when_it_exits(tmp_path):
+    # A benchmark without trained encoders times a temporary untrained set: it must not pile up in /tmp.
+    import os
+    import subprocess
+    import sys
+
+    script = "from pipeline.bench import _scratch_encoders; import os; print(os.listdir(_scratch_encoders()))"
+    in_tmp_path = {**os.environ, "TMPDIR": str(tmp_path)}
+    shown = subprocess.run([sys.executable, "-c", script], env=in_tmp_path, capture_output=True, text=True, check=True)
+    assert "weights.pt" in shown.stdout  # it was there while the process ran
+    assert list(tmp_path.iterdir()) == []

@@ -30,44 +30,55 @@ def _pilot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_agent(curriculum: str):
+    """The trained agent of ``curriculum`` as ``(model, record, guidance)``, its source printed; or,
+    for an unknown curriculum or a missing or damaged agent, the exit status of the error printed."""
+    from pipeline.params import ParamsError, load_params
+    from pipeline.shipped import agent_source, shipped_curricula
+
+    try:
+        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()))
+    except ParamsError as error:
+        return _error(error)
+    if curriculum not in curricula:  # a name, never a path
+        return _error(
+            ValueError(
+                f"unknown curriculum {curriculum!r}; curricula (params.yaml, shipped agents): {', '.join(curricula)}"
+            )
+        )
+    source = agent_source(curriculum)
+    if source is None:
+        return _error(
+            f"no {curriculum} agent: neither your own run's (models/agents/{curriculum}) nor a shipped "
+            f"one; `dvc repro train_agent` makes it"
+        )
+    from pipeline.agents import load_agent
+
+    try:
+        loaded = load_agent(source.agent_dir, source.encoder_dir)
+    except Exception as error:  # mismatched or damaged files: a set-up error, not a failed flight
+        return _error(f"cannot load {source.describe()}: {error}; `dvc repro train_agent` makes it anew")
+    print(f"using {source.describe()}")
+    return loaded
+
+
 def _fly(args: argparse.Namespace) -> int:
     import os
     from pathlib import Path
 
     from pipeline.lexicon import default_lexicon
-    from pipeline.params import ParamsError, load_params
-    from pipeline.shipped import agent_source, shipped_curricula
 
     path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
-    try:
-        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()))
-    except ParamsError as error:
-        return _error(error)
-    if args.curriculum not in curricula:  # a name, never a path
-        return _error(
-            ValueError(
-                f"unknown curriculum {args.curriculum!r}; curricula (params.yaml, shipped agents): "
-                f"{', '.join(curricula)}"
-            )
-        )
     if args.gif is not None:
         folder = Path(args.gif).resolve().parent
         if not folder.is_dir() or not os.access(folder, os.W_OK):
             return _error(ValueError(f"cannot write the GIF {args.gif}: {folder} is not a writable folder"))
-    source = agent_source(args.curriculum)
-    if source is None:
-        return _error(
-            f"no {args.curriculum} agent: neither your own run's (models/agents/{args.curriculum}) nor a shipped "
-            f"one; `dvc repro train_agent` makes it"
-        )
-    from pipeline.agents import load_agent
+    loaded = _load_agent(args.curriculum)
+    if isinstance(loaded, int):
+        return loaded
+    model, record, guidance = loaded
     from pipeline.flight import flight_images, fly, write_gif
 
-    try:
-        model, record, guidance = load_agent(source.agent_dir, source.encoder_dir)
-    except Exception as error:  # mismatched or damaged files: a set-up error, not a failed flight
-        return _error(f"cannot load {source.describe()}: {error}; `dvc repro train_agent` makes it anew")
-    print(f"using {source.describe()}")
     print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
 
     def reached(step: int, waypoint) -> None:
@@ -81,6 +92,51 @@ def _fly(args: argparse.Namespace) -> int:
         write_gif(flight_images(flight, path, f"{args.curriculum} agent, seed {args.seed}"), args.gif)
         print(f"wrote {args.gif}")
     return 0 if r.success else 1
+
+
+def _off_path(args: argparse.Namespace) -> int:
+    from pipeline.evaluation import curriculum_suites, episode_seed
+    from pipeline.params import ParamsError, load_params
+
+    try:
+        params = load_params()
+    except ParamsError as error:
+        return _error(error)
+    if args.curriculum not in params.curricula:  # its suites come from params.yaml
+        return _error(
+            ValueError(
+                f"unknown curriculum {args.curriculum!r}; curricula (params.yaml): {', '.join(params.curricula)}"
+            )
+        )
+    settings = params.evaluate
+    suites = curriculum_suites(
+        params.curricula[args.curriculum],
+        settings.suites[args.curriculum],
+        holdout=(settings.holdout.paths, settings.holdout.seed),
+    )
+    if args.suite not in suites:
+        return _error(
+            ValueError(f"unknown suite {args.suite!r} for {args.curriculum}; its suites: {', '.join(suites)}")
+        )
+    loaded = _load_agent(args.curriculum)
+    if isinstance(loaded, int):
+        return loaded
+    model, _, guidance = loaded
+    from tqdm import tqdm
+
+    from pipeline.flight import fly
+    from pipeline.offpath import off_path_table
+
+    entries = suites[args.suite]
+    flights = []
+    with tqdm(total=len(entries) * args.episodes, desc=f"{args.curriculum} on {args.suite}", unit="flight") as bar:
+        for number, entry in enumerate(entries):
+            for episode in range(args.episodes):
+                result = fly(model, guidance, entry.path, seed=episode_seed(params.seed, number, episode)).result
+                flights.append((entry.path, result.trajectory))
+                bar.update()
+    print(off_path_table(flights))
+    return 0
 
 
 def _ship(args: argparse.Namespace) -> int:
@@ -199,6 +255,18 @@ def main(argv: list[str] | None = None) -> int:
     fly.add_argument("--seed", type=int, default=0, help="env seed: terrain and initial push (default 0)")
     fly.add_argument("--gif", metavar="FILE", help="also write the flight as an animated GIF")
     fly.set_defaults(run=_fly)
+
+    off_path = commands.add_parser(
+        "off-path",
+        help="where a trained agent's flights leave the path: steps and depth by leg and region",
+        description="Fly the trained agent of a curriculum on one of its evaluation suites (the evaluate "
+        "stage's episode seeds) and print, per leg and region off the path, the steps the paper's reward "
+        "charges -1 for and how deep into that region they go (pipeline/offpath.py).",
+    )
+    off_path.add_argument("--curriculum", default="generated", help="a curriculum of params.yaml (default: generated)")
+    off_path.add_argument("--suite", default="seen", help="one of the curriculum's evaluation suites (default: seen)")
+    off_path.add_argument("--episodes", type=_positive, default=3, help="episodes per path (default 3)")
+    off_path.set_defaults(run=_off_path)
 
     ship_command = commands.add_parser(
         "ship",

@@ -1,4 +1,5 @@
 import copy
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -6,6 +7,15 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def project_folder(tmp_path, monkeypatch):
+    """An empty project folder: params.yaml only, no trained agent."""
+    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
 
 # Small enough for seconds, large enough that every region and split gets frames.
 TINY_OVERRIDES = {

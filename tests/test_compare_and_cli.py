@@ -281,14 +281,6 @@ def test_fly_with_a_bad_instruction_exits_2_with_the_parsers_message(capsys):
     assert "unknown waypoint 'middle centre'" in err and "middle center" in err and "Traceback" not in err
 
 
-@pytest.fixture
-def project_folder(tmp_path, monkeypatch):
-    """An empty project folder: params.yaml only, no trained agent."""
-    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
-
 def test_fly_without_a_trained_agent_names_the_stage(project_folder, capsys):
     assert main(["fly", "top center, middle center, bottom center", "--curriculum", "telugu"]) == 2
     err = capsys.readouterr().err

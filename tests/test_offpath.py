@@ -1,0 +1,91 @@
+"""Where flights leave their path (pipeline/offpath.py) and the `off-path` command."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+from pipeline.cli import main
+from pipeline.lexicon import default_lexicon
+from pipeline.offpath import GRAZE, distance_to_region, off_path_steps, off_path_table
+from pipeline.regions import REGION_H, REGION_W, region_center
+
+ROUTE = ["top center", "middle left", "bottom center"]
+
+
+def straight(a: tuple[float, float], b: tuple[float, float], steps: int) -> list[tuple[float, float]]:
+    """``steps`` positions from just after ``a`` to ``b``, evenly spaced."""
+    return [tuple(p) for p in np.linspace(a, b, steps + 1)[1:]]
+
+
+def test_distance_to_a_region_is_zero_inside_and_euclidean_outside():
+    x, y = region_center("middle center")
+    assert distance_to_region(x, y, "middle center") == 0
+    assert distance_to_region(REGION_W - 0.5, y, "middle center") == pytest.approx(0.5)
+    # below and left of middle center's lower left corner: the distance to the corner
+    assert distance_to_region(REGION_W - 0.3, REGION_H - 0.4, "middle center") == pytest.approx(0.5)
+
+
+def test_a_flight_through_a_third_region_is_charged_there_with_its_depth():
+    path = default_lexicon().make_path(ROUTE, "en")
+    start, left = region_center("top center"), region_center("middle left")
+    # to middle left through its corner with top center (one step across it), then one unit deep
+    # through middle center
+    above, below = (REGION_W + 0.1, 2 * REGION_H + 0.1), (REGION_W - 0.1, 2 * REGION_H - 0.1)
+    inside = (REGION_W + 1.0, 1.5 * REGION_H)
+    trajectory = [start, *straight(start, above, 10), *straight(below, left, 10), *straight(left, inside, 10)]
+    trajectory += straight(inside, (REGION_W + 1.0, 0.9 * REGION_H), 10)  # straight down into bottom center
+    steps = off_path_steps(path, trajectory)
+    assert steps, "the cut through middle center is off the path"
+    assert {step.region for step in steps} == {"middle center"}
+    assert {step.leg for step in steps} == {("middle left", "bottom center")}
+    assert max(step.depth for step in steps) == pytest.approx(1.0, abs=0.11)
+
+
+def test_a_flight_that_keeps_to_its_regions_has_no_step_off_the_path():
+    path = default_lexicon().make_path(["top center", "middle center", "bottom center"], "te")
+    points = [region_center(region) for region in path.regions]
+    trajectory = [points[0], *straight(points[0], points[1], 20), *straight(points[1], points[2], 20)]
+    assert off_path_steps(path, trajectory) == []
+    assert "(none)" in off_path_table([(path, trajectory)])
+
+
+def test_the_table_counts_steps_per_flight_of_the_paths_with_the_leg():
+    lexicon = default_lexicon()
+    cut = lexicon.make_path(ROUTE, "en")
+    start, left, pad = region_center("top center"), region_center("middle left"), region_center("bottom center")
+    near_border = (REGION_W + GRAZE / 2, 1.2 * REGION_H)  # in middle center, grazing middle left
+    grazing = [start, *straight(start, left, 30), *straight(left, near_border, 30), *straight(near_border, pad, 5)]
+    other = lexicon.make_path(["top center", "middle center", "bottom center"], "en")
+    straight_down = [start, *straight(start, region_center("middle center"), 20), *straight((10, 7), pad, 20)]
+    leg = ("middle left", "bottom center")
+    off = [step for step in off_path_steps(cut, grazing) if step.leg == leg and step.region == "middle center"]
+    table = off_path_table([(cut, grazing), (cut, grazing), (other, straight_down)])
+    assert table.startswith("3 flights")
+    row = next(line for line in table.splitlines() if line.startswith("| middle left to bottom center | middle center"))
+    cells = [cell.strip() for cell in row.split("|")]
+    assert off and float(cells[3]) == pytest.approx(len(off), abs=0.05)  # per flight of the two with the leg
+    assert cells[6] == "100%"  # all of them grazing
+
+
+def test_off_path_names_the_valid_suites_and_curricula(project_folder, capsys):
+    assert main(["off-path", "--curriculum", "telugu", "--suite", "unseen_multi"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown suite 'unseen_multi' for telugu; its suites: seen, unseen_telugu, holdout" in err
+    assert main(["off-path", "--curriculum", "kannada"]) == 2
+    assert "curricula (params.yaml): telugu, multi, generated" in capsys.readouterr().err
+
+
+def test_off_path_without_an_agent_names_the_stage(project_folder, capsys):
+    assert main(["off-path", "--curriculum", "multi"]) == 2
+    assert "dvc repro train_agent" in capsys.readouterr().err
+
+
+def test_off_path_flies_the_shipped_agent(project_folder, capsys):
+    shutil.copytree(ROOT / "models/shipped", project_folder / "models/shipped")
+    assert main(["off-path", "--curriculum", "telugu", "--episodes", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "9 flights" in out and "| leg | region off the path |" in out

@@ -122,20 +122,33 @@ def _off_path(args: argparse.Namespace) -> int:
     if isinstance(loaded, int):
         return loaded
     model, _, guidance = loaded
+    import gymnasium as gym
+    import numpy as np
     from tqdm import tqdm
 
     from pipeline.flight import fly
-    from pipeline.offpath import off_path_table
+    from pipeline.offpath import BOTTOM_CORNERS, corner_clearance, off_path_table
+    from pipeline.regions import LANDED_Y, PAD_Y, REGION_H
 
     entries = suites[args.suite]
-    flights = []
+    flights, seeds = [], []
     with tqdm(total=len(entries) * args.episodes, desc=f"{args.curriculum} on {args.suite}", unit="flight") as bar:
         for number, entry in enumerate(entries):
             for episode in range(args.episodes):
-                result = fly(model, guidance, entry.path, seed=episode_seed(params.seed, number, episode)).result
+                seeds.append(episode_seed(params.seed, number, episode))
+                result = fly(model, guidance, entry.path, seed=seeds[-1]).result
                 flights.append((entry.path, result.trajectory))
                 bar.update()
     print(off_path_table(flights))
+    env = gym.make("GuidedLunarLander-v0")  # the terrain of a seed is LunarLander's
+    clearance = corner_clearance(env, seeds)
+    env.close()
+    print(
+        f"\nThe corners into bottom center from middle left and right (x = {BOTTOM_CORNERS[0]:.2f}, "
+        f"{BOTTOM_CORNERS[1]:.2f}; y = {REGION_H:.2f}) above the terrain of these flights, left and right: median "
+        f"{np.median(clearance[:, 0]):.2f} and {np.median(clearance[:, 1]):.2f}, least {clearance[:, 0].min():.2f} "
+        f"and {clearance[:, 1].min():.2f} world units (a landed lander's body is {LANDED_Y - PAD_Y:.2f} above the pad)."
+    )
     return 0
 
 

@@ -7,6 +7,10 @@ how much of the reward a flight loses (the results page, *Where the paper's rewa
 module says where: on which leg, in which region, and whether the flight grazed the region (a
 corner cut a few tenths of a unit wide) or crossed deep into it. ``guided-lander off-path`` prints
 the table for a trained agent.
+
+A leg from middle left or right to bottom center keeps to its path only through the corner the two
+regions share, at the bottom row's top edge, and the terrain there is generated anew each episode:
+:func:`corner_clearance` says how far above it that corner is.
 """
 
 from __future__ import annotations
@@ -19,10 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.lexicon import Instruction
-from pipeline.regions import region_bounds, region_of
+from pipeline.regions import REGION_H, REGION_W, region_bounds, region_of
 from pipeline.reward import PathProgress
 
 GRAZE = 0.3  # world units (4.5 px): a step this close to the path's regions only grazes the region off it
+BOTTOM_CORNERS = (REGION_W, 2 * REGION_W)  # x of the corners into bottom center from middle left and right
 
 
 @dataclass(frozen=True)
@@ -90,3 +95,24 @@ def off_path_table(flights: Iterable[tuple[Instruction, Sequence[tuple[float, fl
     if not rows:
         lines.append("| (none) | | 0 | | | |")
     return "\n".join(lines)
+
+
+def terrain_height(lander, x: float) -> float:
+    """Height of the terrain under world ``x`` in a reset ``LunarLander`` (its ``sky_polys``, the
+    polygons drawn above the ground, start at the ground line)."""
+    for (x1, y1), (x2, y2), _, _ in lander.sky_polys:
+        if x1 <= x <= x2:
+            return y1 + (y2 - y1) * (x - x1) / (x2 - x1)
+    raise ValueError(f"x = {x} is outside the terrain")
+
+
+def corner_clearance(env, seeds: Iterable[int]) -> np.ndarray:
+    """Per env seed, the height of the bottom row's corners into bottom center (:data:`BOTTOM_CORNERS`,
+    at the row's top edge) above the terrain under them: shape ``(seeds, 2)``, left then right.
+    ``env`` is any env whose unwrapped env is a ``LunarLander``; the terrain depends on the seed alone."""
+    clearance = []
+    for seed in seeds:
+        env.reset(seed=seed)
+        lander = env.unwrapped
+        clearance.append([REGION_H - terrain_height(lander, x) for x in BOTTOM_CORNERS])
+    return np.asarray(clearance)

@@ -89,3 +89,23 @@ def test_off_path_flies_the_shipped_agent(project_folder, capsys):
     assert main(["off-path", "--curriculum", "telugu", "--episodes", "1"]) == 0
     out = capsys.readouterr().out
     assert "9 flights" in out and "| leg | region off the path |" in out
+
+
+def test_corner_clearance_is_the_corners_height_above_the_terrain():
+    import gymnasium as gym
+
+    from pipeline.offpath import BOTTOM_CORNERS, corner_clearance, terrain_height
+    from pipeline.regions import PAD_X
+
+    env = gym.make("GuidedLunarLander-v0")
+    clearance = corner_clearance(env, [3, 4])
+    assert clearance.shape == (2, 2)
+    env.reset(seed=4)
+    lander = env.unwrapped
+    # the pad is flat: its chunks at helipad_y, smoothed with LunarLander's weights of 0.33
+    assert terrain_height(lander, PAD_X) == pytest.approx(0.99 * lander.helipad_y)
+    assert clearance[1, 1] == pytest.approx(REGION_H - terrain_height(lander, BOTTOM_CORNERS[1]))
+    assert not np.array_equal(clearance[0], clearance[1])  # the terrain is the seed's
+    with pytest.raises(ValueError, match="outside the terrain"):
+        terrain_height(lander, -1.0)
+    env.close()

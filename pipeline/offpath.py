@@ -84,12 +84,12 @@ def off_path_table(flights: Iterable[tuple[Instruction, Sequence[tuple[float, fl
         "| leg | region off the path | steps per flight | depth, median | depth, 90th percentile | within 0.3 units |",
         "|---|---|---:|---:|---:|---:|",
     ]
-    rows = sorted(depths.items(), key=lambda item: -len(item[1]) / max(flights_with_leg[item[0][0]], 1))
+    per_flight = {key: len(values) / max(flights_with_leg[key[0]], 1) for key, values in depths.items()}
+    rows = sorted(depths.items(), key=lambda item: -per_flight[item[0]])
     for (leg, region), values in rows:
         values = np.asarray(values)
-        per_flight = len(values) / max(flights_with_leg[leg], 1)
         lines.append(
-            f"| {leg[0]} to {leg[1]} | {region} | {per_flight:.1f} | {np.median(values):.2f} | "
+            f"| {leg[0]} to {leg[1]} | {region} | {per_flight[leg, region]:.1f} | {np.median(values):.2f} | "
             f"{np.percentile(values, 90):.2f} | {np.mean(values < GRAZE):.0%} |"
         )
     if not rows:

@@ -126,20 +126,29 @@ def _off_path(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from pipeline.flight import fly
-    from pipeline.offpath import BOTTOM_CORNERS, corner_clearance, off_path_table
+    from pipeline.agents import make_guided_env
+    from pipeline.offpath import BOTTOM_CORNERS, corner_clearance, fly_reward_split, off_path_table, reward_split_table
     from pipeline.regions import LANDED_Y, PAD_Y, REGION_H
 
+    def policy(observation):
+        return model.predict(observation, deterministic=True)[0]
+
     entries = suites[args.suite]
-    flights, seeds = [], []
+    flights, seeds, envs = [], [], {}
     with tqdm(total=len(entries) * args.episodes, desc=f"{args.curriculum} on {args.suite}", unit="flight") as bar:
         for number, entry in enumerate(entries):
+            languages = tuple(sorted(set(entry.path.languages)))
+            if languages not in envs:
+                envs[languages] = make_guided_env(languages, guidance)
             for episode in range(args.episodes):
                 seeds.append(episode_seed(params.seed, number, episode))
-                result = fly(model, guidance, entry.path, seed=seeds[-1]).result
-                flights.append((entry.path, result.trajectory))
+                flights.append((entry.path, *fly_reward_split(envs[languages], policy, entry.path, seed=seeds[-1])))
                 bar.update()
-    print(off_path_table(flights))
+    for env in envs.values():
+        env.close()
+    print(off_path_table((path, result.trajectory) for path, result, _ in flights))
+    print()
+    print(reward_split_table(flights))
     env = gym.make("GuidedLunarLander-v0")  # the terrain of a seed is LunarLander's
     clearance = corner_clearance(env, seeds)
     env.close()
@@ -271,10 +280,12 @@ def main(argv: list[str] | None = None) -> int:
 
     off_path = commands.add_parser(
         "off-path",
-        help="where a trained agent's flights leave the path: steps and depth by leg and region",
+        help="where a trained agent's flights leave the path, and where the rest of the paper's reward goes",
         description="Fly the trained agent of a curriculum on one of its evaluation suites (the evaluate "
         "stage's episode seeds) and print, per leg and region off the path, the steps the paper's reward "
-        "charges -1 for and how deep into that region they go (pipeline/offpath.py).",
+        "charges -1 for and how deep into that region they go, then, per successful flight, what each of the "
+        "reward's costs took (off the path, settling on the pad, touching down, no progress in the air, "
+        "tilt; pipeline/offpath.py).",
     )
     off_path.add_argument("--curriculum", default="generated", help="a curriculum of params.yaml (default: generated)")
     off_path.add_argument("--suite", default="seen", help="one of the curriculum's evaluation suites (default: seen)")

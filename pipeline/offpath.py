@@ -6,7 +6,8 @@ nor the target's (``pipeline.reward.PathProgress.on_path``). Counted per episode
 how much of the reward a flight loses (the results page, *Where the paper's reward goes*); this
 module says where: on which leg, in which region, and whether the flight grazed the region (a
 corner cut a few tenths of a unit wide) or crossed deep into it. ``guided-lander off-path`` prints
-the table for a trained agent.
+the table for a trained agent, and a second one, :func:`reward_split_table`: where the rest of the
+reward goes (:class:`RewardSplit`), the landing's settle among it.
 
 A leg from middle left or right to bottom center keeps to its path only through the corner the two
 regions share, at the bottom row's top edge, and the terrain there is generated anew each episode:
@@ -18,13 +19,15 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from pipeline.episodes import EpisodeResult, Policy, run_episode
+from pipeline.evaluation import diagonal_legs
 from pipeline.lexicon import Instruction
 from pipeline.regions import REGION_H, REGION_W, region_bounds, region_of
-from pipeline.reward import PathProgress
+from pipeline.reward import LEG_ON_PAD_REWARD, PathProgress
 
 GRAZE = 0.3  # world units (4.5 px): a step this close to the path's regions only grazes the region off it
 BOTTOM_CORNERS = (REGION_W, 2 * REGION_W)  # x of the corners into bottom center from middle left and right
@@ -49,12 +52,12 @@ def distance_to_region(x: float, y: float, region: str) -> float:
 
 
 def off_path_steps(path: Instruction, trajectory: Sequence[tuple[float, float]]) -> list[OffPathStep]:
-    """The steps of a flight on ``path`` off its path, from the lander's positions (``trajectory[0]``
-    the reset's, then one a step, as ``run_episode`` records them), judged as the paper's reward
-    judges them: after the step's region has counted as a waypoint reached."""
+    """The steps of a flight on ``path`` off its path, from the lander's positions (one after each
+    step, as ``run_episode`` records them), judged as the paper's reward judges them: after the
+    step's region has counted as a waypoint reached."""
     progress = PathProgress(path)
     steps = []
-    for x, y in trajectory[1:]:
+    for x, y in trajectory:
         region = region_of(x, y)
         leg = (progress.last_region, progress.target.region)
         progress.update(region)
@@ -116,3 +119,105 @@ def corner_clearance(env, seeds: Iterable[int]) -> np.ndarray:
         lander = env.unwrapped
         clearance.append([REGION_H - terrain_height(lander, x) for x in BOTTOM_CORNERS])
     return np.asarray(clearance)
+
+
+@dataclass
+class RewardSplit:
+    """Where one flight's paper reward goes: the steps it paid -1 for, by cause (each step counted
+    once, in this order), the tilt's cost, and the one-off terms. ``total`` is the flight's reward."""
+
+    off_path: int = 0
+    """In a region off the path (:func:`off_path_steps`' steps)."""
+    settling: int = 0
+    """On the path, both legs on the pad: the landing holding until it counts
+    (``pipeline.reward.SETTLE_STEPS``), a lander at rest not closer to the pad's center."""
+    touching_down: int = 0
+    """On the path, a leg on the ground, not both on the pad."""
+    no_progress: int = 0
+    """On the path, in the air, not closer to the target (hovering, turning, slowing down)."""
+    tilt: float = 0.0
+    """The tilt's cost beyond 45 degrees, summed (positive)."""
+    legs: float = 0.0
+    early_landing: float = 0.0
+    crash: float = 0.0
+
+    @property
+    def total(self) -> float:
+        steps = self.off_path + self.settling + self.touching_down + self.no_progress
+        return self.legs + self.early_landing + self.crash - steps - self.tilt
+
+    def charge(self, terms: dict[str, float], region: str, reward_fn) -> None:
+        """Add one step's reward ``terms`` (``info["reward_terms"]``), the lander's ``region`` after
+        it, and the env's ``reward_fn`` (a ``PaperReward`` that has taken the step)."""
+        if terms["progress"] < 0:
+            if not reward_fn.progress.on_path(region):
+                self.off_path += 1
+            elif reward_fn.landed_steps > 0:
+                self.settling += 1
+            elif any(reward_fn.previous.legs_contact):
+                self.touching_down += 1
+            else:
+                self.no_progress += 1
+        self.tilt -= terms["tilt"]
+        self.legs += terms["legs"]
+        self.early_landing += terms["early_landing"]
+        self.crash += terms["crash"]
+
+
+def fly_reward_split(
+    env, policy: Policy, path: Instruction, seed: int | None = None
+) -> tuple[EpisodeResult, RewardSplit]:
+    """Fly ``policy`` on ``path`` in ``env`` (a guided env, wrapped or not) from ``seed``, with its
+    trajectory recorded: the result and the reward's :class:`RewardSplit`."""
+    split = RewardSplit()
+    reward_fn = env.unwrapped.reward_fn
+
+    def on_step(info: dict) -> None:
+        if info["reward_terms"]:  # the reset's info has none
+            split.charge(info["reward_terms"], info["region"], reward_fn)
+
+    result = run_episode(env, policy, seed=seed, instruction=path, record_trajectory=True, on_step=on_step)
+    return result, split
+
+
+SPLIT_COLUMNS = ("off_path", "settling", "touching_down", "no_progress", "tilt")
+
+
+def reward_split_table(flights: Iterable[tuple[Instruction, EpisodeResult, RewardSplit]]) -> str:
+    """A Markdown table of where the successful ``(path, result, split)`` flights' paper reward
+    went, per flight, for the paths without a diagonal leg and those with one
+    (``pipeline.evaluation.diagonal_legs``): what a landing pays (the legs), less each cost."""
+    groups: dict[bool, list[RewardSplit]] = {False: [], True: []}
+    results: dict[bool, list[EpisodeResult]] = {False: [], True: []}
+    failed = 0
+    for path, result, split in flights:
+        if not result.success:
+            failed += 1
+            continue
+        diagonal = diagonal_legs(path.regions) > 0
+        groups[diagonal].append(split)
+        results[diagonal].append(result)
+    lines = [
+        f"Where the paper's reward goes, per successful flight ({failed} failed flights left out): a landing "
+        f"that holds pays {2 * LEG_ON_PAD_REWARD:.0f}; each step without progress costs 1, counted once, "
+        "off the path first, then while both legs rest on the pad (the landing holding), then touching down, "
+        "then in the air.",
+        "",
+        "| paths | flights | paper reward | steps | off the path | settling on the pad | touching down "
+        "| no progress in the air | tilt | early touchdown |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for diagonal, name in ((False, "no diagonal leg"), (True, "a diagonal leg")):
+        splits = groups[diagonal]
+        if not splits:
+            continue
+        mean = {f.name: np.mean([getattr(s, f.name) for s in splits]) for f in fields(RewardSplit)}
+        reward = np.mean([r.reward for r in results[diagonal]])
+        steps = np.mean([r.steps for r in results[diagonal]])
+        costs = " | ".join(f"{mean[column]:.1f}" for column in SPLIT_COLUMNS)
+        lines.append(
+            f"| {name} | {len(splits)} | {reward:.1f} | {steps:.0f} | {costs} | {abs(mean['early_landing']):.1f} |"
+        )
+    if len(lines) == 4:
+        lines.append("| (no successful flight) | 0 | | | | | | | | |")
+    return "\n".join(lines)

@@ -89,6 +89,7 @@ def test_off_path_flies_the_shipped_agent(project_folder, capsys):
     assert main(["off-path", "--curriculum", "telugu", "--episodes", "1"]) == 0
     out = capsys.readouterr().out
     assert "9 flights" in out and "| leg | region off the path |" in out
+    assert "| paths | flights | paper reward | steps | off the path | settling on the pad |" in out
 
 
 def test_corner_clearance_is_the_corners_height_above_the_terrain():
@@ -109,3 +110,66 @@ def test_corner_clearance_is_the_corners_height_above_the_terrain():
     with pytest.raises(ValueError, match="outside the terrain"):
         terrain_height(lander, -1.0)
     env.close()
+
+
+@pytest.fixture
+def plain_env():
+    import gymnasium as gym
+
+    env = gym.make("GuidedLunarLander-v0")
+    yield env
+    env.close()
+
+
+def test_the_reward_split_accounts_for_a_landing_and_its_settle(plain_env):
+    from pipeline.offpath import fly_reward_split
+    from pipeline.pilot import ScriptedPilot
+    from pipeline.reward import SETTLE_STEPS
+
+    path = default_lexicon().make_path(ROUTE, "te")
+    result, split = fly_reward_split(plain_env, ScriptedPilot().policy(plain_env), path, seed=3)
+    assert result.success
+    assert split.total == pytest.approx(result.reward)
+    assert split.legs == 200 and split.crash == 0
+    # the landing holds SETTLE_STEPS steps on the pad; at rest, most of them are not closer to its center
+    assert 0 < split.settling <= SETTLE_STEPS
+    assert split.off_path == len(off_path_steps(path, result.trajectory))
+
+
+def test_the_reward_split_of_a_crash_is_its_reward(plain_env):
+    from pipeline.offpath import fly_reward_split
+
+    path = default_lexicon().make_path(ROUTE, "en")
+    result, split = fly_reward_split(plain_env, lambda _: np.zeros(2, dtype=np.float32), path, seed=0)  # engines off
+    assert not result.success and split.crash == -100
+    assert split.total == pytest.approx(result.reward)
+    assert split.legs == 0 and split.settling == 0
+
+
+def test_the_split_table_averages_the_successful_flights_of_each_kind_of_path():
+    from pipeline.episodes import EpisodeResult
+    from pipeline.offpath import RewardSplit, reward_split_table
+
+    lexicon = default_lexicon()
+    diagonal, straight_down = (
+        lexicon.make_path(ROUTE, "en"),
+        lexicon.make_path(["top center", "middle center", "bottom center"], "en"),
+    )
+
+    def flight(path, success, off_path, settling, steps=300):
+        split = RewardSplit(off_path=off_path, settling=settling, legs=200.0 if success else 0.0)
+        result = EpisodeResult(path.instruction, 0, split.total, steps, success, 3, 3, success, False)
+        return path, result, split
+
+    flights = [
+        flight(diagonal, True, 60, 20),
+        flight(diagonal, True, 40, 10),
+        flight(diagonal, False, 500, 0),
+        flight(straight_down, True, 0, 16),
+    ]
+    table = reward_split_table(flights)
+    assert "(1 failed flights left out)" in table
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in table.splitlines()[4:]}
+    assert rows["a diagonal leg"][:5] == ["2", "135.0", "300", "50.0", "15.0"]
+    assert rows["no diagonal leg"][:5] == ["1", "184.0", "300", "0.0", "16.0"]
+    assert "no successful flight" in reward_split_table(flights[2:3])

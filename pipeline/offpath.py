@@ -187,16 +187,13 @@ def reward_split_table(flights: Iterable[tuple[Instruction, EpisodeResult, Rewar
     """A Markdown table of where the successful ``(path, result, split)`` flights' paper reward
     went, per flight, for the paths without a diagonal leg and those with one
     (``pipeline.evaluation.diagonal_legs``): what a landing pays (the legs), less each cost."""
-    groups: dict[bool, list[RewardSplit]] = {False: [], True: []}
-    results: dict[bool, list[EpisodeResult]] = {False: [], True: []}
+    groups: dict[bool, list[tuple[EpisodeResult, RewardSplit]]] = {False: [], True: []}
     failed = 0
     for path, result, split in flights:
-        if not result.success:
+        if result.success:
+            groups[diagonal_legs(path.regions) > 0].append((result, split))
+        else:
             failed += 1
-            continue
-        diagonal = diagonal_legs(path.regions) > 0
-        groups[diagonal].append(split)
-        results[diagonal].append(result)
     lines = [
         f"Where the paper's reward goes, per successful flight ({failed} failed flights left out): a landing "
         f"that holds pays {2 * LEG_ON_PAD_REWARD:.0f}; each step without progress costs 1, counted once, "
@@ -208,16 +205,16 @@ def reward_split_table(flights: Iterable[tuple[Instruction, EpisodeResult, Rewar
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for diagonal, name in ((False, "no diagonal leg"), (True, "a diagonal leg")):
-        splits = groups[diagonal]
-        if not splits:
+        group = groups[diagonal]
+        if not group:
             continue
-        mean = {f.name: np.mean([getattr(s, f.name) for s in splits]) for f in fields(RewardSplit)}
-        reward = np.mean([r.reward for r in results[diagonal]])
-        steps = np.mean([r.steps for r in results[diagonal]])
+        mean = {f.name: np.mean([getattr(split, f.name) for _, split in group]) for f in fields(RewardSplit)}
+        reward = np.mean([result.reward for result, _ in group])
+        steps = np.mean([result.steps for result, _ in group])
         costs = " | ".join(f"{mean[column]:.1f}" for column in SPLIT_COLUMNS)
         lines.append(
-            f"| {name} | {len(splits)} | {reward:.1f} | {steps:.0f} | {costs} | {abs(mean['early_landing']):.1f} |"
+            f"| {name} | {len(group)} | {reward:.1f} | {steps:.0f} | {costs} | {abs(mean['early_landing']):.1f} |"
         )
-    if len(lines) == 4:
+    if not any(groups.values()):
         lines.append("| (no successful flight) | 0 | | | | | | | | |")
     return "\n".join(lines)

@@ -8,6 +8,7 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/collect.py
       - pipeline/stages/outputs.py
+      - pipeline/processes.py
       - pipeline/__init__.py
       - pipeline/env.py
       - pipeline/reward.py
@@ -40,6 +41,7 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/pairs.py
       - pipeline/stages/outputs.py
+      - pipeline/processes.py
       - pipeline/lexicon.py
       - pipeline/regions.py
       - pipeline/routes.py
@@ -64,6 +66,7 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/data_report.py
       - pipeline/stages/outputs.py
+      - pipeline/processes.py
       - pipeline/fonts.py
       - pipeline/lexicon.py
       - pipeline/params.py
@@ -89,6 +92,7 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/train_encoders.py
       - pipeline/stages/outputs.py
+      - pipeline/processes.py
       - pipeline/machine.py
       - pipeline/encoders.py
       - pipeline/lexicon.py
@@ -122,6 +126,7 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/embedding_report.py
       - pipeline/stages/outputs.py
+      - pipeline/processes.py
       - pipeline/machine.py
       - pipeline/encoders.py
       - pipeline/fonts.py
@@ -153,6 +158,9 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/train_agent.py
       - pipeline/stages/outputs.py
+      - pipeline/integrity.py
+      - pipeline/processes.py
+      - pipeline/shipped.py
       - pipeline/agents.py
       - pipeline/workers.py
       - pipeline/evaluation.py
@@ -203,6 +211,9 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/evaluate.py
       - pipeline/stages/outputs.py
+      - pipeline/integrity.py
+      - pipeline/processes.py
+      - pipeline/shipped.py
       - pipeline/evaluation.py
       - pipeline/routes.py
       - pipeline/agents.py
@@ -243,6 +254,9 @@ stages:
       - pipeline/stages/report.py
       - pipeline/stages/evaluate.py
       - pipeline/stages/outputs.py
+      - pipeline/integrity.py
+      - pipeline/processes.py
+      - pipeline/shipped.py
       - pipeline/flight.py
       - pipeline/plots.py
       - pipeline/fonts.py
@@ -288,6 +302,13 @@ stages:
           cache: false
 
 metrics:
+  # The headline first: `dvc metrics show reports/eval/*/success.json reports/eval/*/faithful.json`
+  - reports/eval/telugu/success.json
+  - reports/eval/multi/success.json
+  - reports/eval/generated/success.json
+  - reports/eval/telugu/faithful.json
+  - reports/eval/multi/faithful.json
+  - reports/eval/generated/faithful.json
   - reports/embeddings/metrics.json
   - reports/encoders/metrics.json
   - reports/training/telugu/metrics.json
@@ -359,12 +380,5 @@ plots:
         reports/eval/multi/paths.csv: label
         reports/eval/generated/paths.csv: label
       x_label: paper reward (agent, mean)
-  - reports/training/telugu/diagnostics/plots/metrics:  # SB3's own diagnostics (losses, entropy coefficient, fps), one plot each
-      x: step
-      x_label: env steps
-  - reports/training/multi/diagnostics/plots/metrics:  # SB3's own diagnostics (losses, entropy coefficient, fps), one plot each
-      x: step
-      x_label: env steps
-  - reports/training/generated/diagnostics/plots/metrics:  # SB3's own diagnostics (losses, entropy coefficient, fps), one plot each
-      x: step
-      x_label: env steps
+# SB3's own diagnostics (losses, entropy coefficient, fps) are not among the default plots:
+# `dvc plots show reports/training/telugu/diagnostics/plots/metrics` draws them, one plot each.

@@ -107,14 +107,15 @@ ddpg:
   net_arch: [256, 256]      # SAC's; Zoo: [400, 300]
   action_noise_sigma: 0.1   # Ornstein-Uhlenbeck, as the paper (Zoo: Gaussian 0.1)
   hyperparameters:
-    learning_rate: 1.0e-4   # the actor's (Lillicrap et al.); at Zoo's 1e-3 for both nets it collapsed (README)
-    qf_learning_rate: 1.0e-3  # the critic's: SBX only (SB3's DDPG has one rate; leave it out for sb3)
+    learning_rate: 1.0e-4   # the actor's (Lillicrap et al.); at Zoo's 1e-3 for both nets it collapsed (docs/experiments)
     buffer_size: 1000000
     batch_size: 256
-    gamma: 0.98             # Zoo's; SAC's 0.99 learned 80,000 steps later (README, "DDPG's discount")
+    gamma: 0.98             # Zoo's; SAC's 0.99 learned 80,000 steps later (docs/experiments, "DDPG's discount")
     train_freq: 1
     gradient_steps: -1
     learning_starts: 10000
+  per_backend:              # used only when that backend trains: `-S ddpg.backend=sb3` needs no other change
+    sbx: {qf_learning_rate: 1.0e-3}  # the critic's rate (SB3's DDPG has one rate for both nets)
 
 # --- Evaluation (stage evaluate, a matrix over the curricula; the paper's reward) ---
 evaluate:

@@ -37,6 +37,7 @@ from pipeline.episodes import run_episodes
 from pipeline.errors import PipelineError
 from pipeline.evaluation import EPISODES_AT_ONCE, AgentPolicy
 from pipeline.guidance import FrameObservation, Guidance, GuidanceVecEnv, GuidedObservation
+from pipeline.integrity import IntegrityError, check_keyed_digests, check_md5, keyed_digest
 from pipeline.machine import use_torch_threads
 from pipeline.params import ALGOS, BACKENDS, PARAMS_FILE, AlgoParams, ParamsError
 from pipeline.pilot import ScriptedPilot
@@ -633,7 +634,7 @@ class Checkpoint(BaseCallback):
         }
         with open(partial / self.STATE, "wb") as file:
             pickle.dump(state, file)
-        record = {**self.run, "steps": int(self.num_timesteps)}
+        record = {**self.run, "steps": int(self.num_timesteps), DIGESTS: folder_digests(partial)}
         (partial / self.RECORD).write_text(json.dumps(record, indent=2) + "\n")
         partial.rename(self.folder / name)
         for stale in [*checkpoint_folders(self.folder)[self.KEEP :], *self.folder.glob(".*.partial")]:
@@ -641,6 +642,15 @@ class Checkpoint(BaseCallback):
 
     def clear(self) -> None:
         shutil.rmtree(self.folder, ignore_errors=True)
+
+
+DIGESTS = "digests"  # in a checkpoint's record: the keyed digest of each of its files (pipeline.integrity)
+
+
+def folder_digests(folder: Path) -> dict[str, str]:
+    """The keyed digest of every file in ``folder`` (relative path -> digest)."""
+    folder = Path(folder)
+    return {f.relative_to(folder).as_posix(): keyed_digest(f) for f in sorted(folder.rglob("*")) if f.is_file()}
 
 
 def checkpoint_folders(folder: Path) -> list[Path]:
@@ -657,6 +667,9 @@ def resume(folder: Path, run: dict, name: str, backend: str, env, warmup: PilotW
             record = json.loads((candidate / Checkpoint.RECORD).read_text())
             if {k: record.get(k) for k in run} != run:
                 continue  # another run's
+            check_keyed_digests(candidate, record.get(DIGESTS))  # before anything in it is unpickled
+            if set(record[DIGESTS]) != {f.name for f in candidate.iterdir() if f.name != Checkpoint.RECORD}:
+                raise IntegrityError(f"{candidate} holds other files than it records")
             cls = piloted(algorithm(name, backend)) if warmup else algorithm(name, backend)
             model = quiet(cls.load(candidate / Checkpoint.MODEL, env=env, force_reset=False))
             if warmup:
@@ -691,9 +704,12 @@ class AgentNotFoundError(PipelineError, FileNotFoundError):
     """No trained agent where one was expected."""
 
 
+MAKES_AGENTS = "the 'train_agent' stage (`dvc repro train_agent`)"
+
+
 def agent_record(folder: Path) -> dict:
     """The record (``agent.json``) of the trained agent in ``folder``; it fails, naming the stage
-    that makes it, unless the folder holds both the record and the model."""
+    that makes it, unless the folder holds both the record and the model and the record is whole."""
     folder = Path(folder)
     model_file, record_file = folder / MODEL_FILE, folder / RECORD_FILE
     if not model_file.exists() or not record_file.exists():
@@ -701,19 +717,50 @@ def agent_record(folder: Path) -> dict:
             f"no trained agent in {folder} (it needs {MODEL_FILE} and {RECORD_FILE}); it is made by the 'train_agent' "
             f"stage: run `dvc repro train_agent` (or `python -m pipeline.stages.train_agent {folder.name}`)"
         )
-    return json.loads(record_file.read_text())
+    try:
+        record = json.loads(record_file.read_text(encoding="utf-8"))
+        if not isinstance(record, dict) or not {"algo", "encoder_checksum"} <= set(record):
+            raise ValueError("not an agent record")
+    except (OSError, ValueError) as error:
+        raise PipelineError(f"{record_file} is damaged ({error}); {MAKES_AGENTS} makes it anew") from None
+    return record
 
 
-def load_agent(folder: Path, encoder_dir: Path) -> tuple[BaseAlgorithm, dict, Guidance]:
+def recorded_model_md5(folder: Path, record: dict) -> str | None:
+    """The md5 recorded for the agent's ``model.zip`` in ``folder``: for a shipped agent the one in
+    ``models/shipped/shipped.json`` (a shipped model is saved for inference, not the trained file),
+    else its record's ``model_md5``."""
+    from pipeline.shipped import shipped_model_md5
+
+    return shipped_model_md5(folder) or record.get("model_md5")
+
+
+def checked_agent_record(folder: Path, model_md5: str | None = None) -> dict:
+    """:func:`agent_record`, once the model file is checked against ``model_md5`` (default:
+    :func:`recorded_model_md5`): what a stage calls before any work, without loading the model."""
+    folder = Path(folder)
+    record = agent_record(folder)
+    check_md5(folder / MODEL_FILE, model_md5 or recorded_model_md5(folder, record), MAKES_AGENTS)
+    return record
+
+
+def load_agent(folder: Path, encoder_dir: Path, model_md5: str | None = None) -> tuple[BaseAlgorithm, dict, Guidance]:
     """A trained agent (``train_agent``'s output folder): the model, its record, and the guidance
-    built from the very encoders it was trained with (checked by checksum).
+    built from the very encoders it was trained with (checked by checksum). The model file is
+    checked against ``model_md5`` (default: :func:`recorded_model_md5`) before it is unpickled; a
+    mismatch, like a damaged file, is a :class:`~pipeline.errors.PipelineError` naming the file.
 
     It also puts torch on the stages' threads (``pipeline.machine``), as in training, so that a
     flight re-flown from its seed (``fly``, the report's GIFs) is the very one that was evaluated."""
     use_torch_threads()
-    record = agent_record(folder)
+    folder = Path(folder)
+    record = checked_agent_record(folder, model_md5)
+    model_file = folder / MODEL_FILE
     guidance = Guidance(encoder_dir, expected_checksum=record["encoder_checksum"])
     # Agents recorded before backends were a param are SB3's.
     backend = record.get("settings", {}).get("backend", "sb3")
-    model = algorithm(record["algo"], backend).load(Path(folder) / MODEL_FILE, device="cpu")
+    try:
+        model = algorithm(record["algo"], backend).load(model_file, device="cpu")
+    except Exception as error:  # the md5 matched: a file saved by another version of the libraries
+        raise PipelineError(f"cannot load {model_file} ({type(error).__name__}: {error}); {MAKES_AGENTS}") from None
     return model, record, guidance

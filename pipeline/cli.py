@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
 
 from pipeline.lexicon import InstructionError
 
@@ -24,9 +26,13 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _pilot(args: argparse.Namespace) -> int:
+    from pipeline.evaluation import route_length_table
     from pipeline.pilot import pilot_success_table
 
-    print(pilot_success_table(seeds=args.seeds, noise=args.noise, first_seed=args.first_seed))
+    if args.lengths:
+        print(route_length_table(routes=args.seeds, first_seed=args.first_seed))
+    else:
+        print(pilot_success_table(seeds=args.seeds, noise=args.noise, first_seed=args.first_seed))
     return 0
 
 
@@ -62,17 +68,30 @@ def _load_agent(curriculum: str):
     return loaded
 
 
-def _fly(args: argparse.Namespace) -> int:
-    import os
-    from pathlib import Path
+def _gif_problem(gif: Path) -> str | None:
+    """Why the GIF cannot be written at ``gif`` (checked before flying), or None."""
+    from pipeline.lexicon import quoted
 
+    if gif.is_dir():
+        return f"{quoted(str(gif))} is a folder; name a file in it, e.g. {gif / 'flight.gif'}"
+    if gif.suffix.lower() != ".gif":
+        return f"the GIF's file name must end in .gif, not {quoted(gif.name)}"
+    if gif.exists() and not os.access(gif, os.W_OK):
+        return f"{quoted(str(gif))} exists and is not writable"
+    folder = gif.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        return f"{quoted(str(folder))} is not a writable folder"
+    return None
+
+
+def _fly(args: argparse.Namespace) -> int:
     from pipeline.lexicon import default_lexicon
 
     path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
     if args.gif is not None:
-        folder = Path(args.gif).resolve().parent
-        if not folder.is_dir() or not os.access(folder, os.W_OK):
-            return _error(ValueError(f"cannot write the GIF {args.gif}: {folder} is not a writable folder"))
+        problem = _gif_problem(args.gif)
+        if problem is not None:
+            return _error(f"cannot write the GIF: {problem}")
     loaded = _load_agent(args.curriculum)
     if isinstance(loaded, int):
         return loaded
@@ -87,11 +106,31 @@ def _fly(args: argparse.Namespace) -> int:
     flight = fly(model, guidance, path, seed=args.seed, record_frames=args.gif is not None, on_waypoint=reached)
     r = flight.result
     print(f"{flight.outcome}")
-    print(f"waypoints {r.waypoints_reached}/{r.path_length}, {r.steps} steps, paper reward {r.reward:.1f}")
+    keeping = (
+        "kept to the path (faithful)"
+        if flight.faithful
+        else f"strayed off the path ({flight.longest_stray} steps in a row outside it: not faithful)"
+        if r.success
+        else f"{flight.off_path_steps} steps off the path"
+    )
+    print(f"{keeping}; waypoints {r.waypoints_reached}/{r.path_length}, {r.steps} steps, paper reward {r.reward:.1f}")
     if args.gif is not None:
         write_gif(flight_images(flight, path, f"{args.curriculum} agent, seed {args.seed}"), args.gif)
         print(f"wrote {args.gif}")
     return 0 if r.success else 1
+
+
+def _phrases(args: argparse.Namespace) -> int:
+    from pipeline.lexicon import default_lexicon
+    from pipeline.regions import REGIONS
+
+    lexicon = default_lexicon()
+    languages = lexicon.check_languages([args.language]) if args.language else lexicon.languages
+    print("| region | " + " | ".join(f"{lexicon.language_names[c]} ({c})" for c in languages) + " |")
+    print("|---" * (len(languages) + 1) + "|")
+    for region in REGIONS:
+        print(f"| {region} | " + " | ".join(lexicon.phrase(region, c) for c in languages) + " |")
+    return 0
 
 
 def _off_path(args: argparse.Namespace) -> int:
@@ -222,6 +261,27 @@ def _error(error: Exception | str) -> int:
     return 2
 
 
+def _seed(text: str) -> int:
+    """An argparse type: an env seed, an integer in [0, 2**32 - 1]."""
+    from pipeline.params import MAX_SEED
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, {MAX_SEED}], not {text[:80]!r}")
+    return value
+
+
+def project_root(start: Path) -> Path | None:
+    """The project folder that holds ``start`` (the nearest with ``params.yaml`` and ``dvc.yaml``)."""
+    for folder in (start, *start.parents):
+        if (folder / "params.yaml").is_file() and (folder / "dvc.yaml").is_file():
+            return folder
+    return None
+
+
 def _positive(text: str) -> int:
     """An argparse type: an integer >= 1."""
     try:
@@ -254,6 +314,11 @@ def main(argv: list[str] | None = None) -> int:
     pilot.add_argument("--seeds", type=_positive, default=10, help="episodes per path (default 10)")
     pilot.add_argument("--first-seed", type=int, default=0)
     pilot.add_argument("--noise", type=float, default=0.0, help="action noise std (default 0)")
+    pilot.add_argument(
+        "--lengths",
+        action="store_true",
+        help="instead: --seeds random routes of each allowed length (3 to 8 waypoints), steps against the limit",
+    )
     pilot.set_defaults(run=_pilot)
 
     fly = commands.add_parser(
@@ -274,9 +339,15 @@ def main(argv: list[str] | None = None) -> int:
         help="which trained agent flies: a curriculum of params.yaml or of the shipped agents (default: "
         "generated, trained on drawn routes in four languages: the one that follows new instructions)",
     )
-    fly.add_argument("--seed", type=int, default=0, help="env seed: terrain and initial push (default 0)")
-    fly.add_argument("--gif", metavar="FILE", help="also write the flight as an animated GIF")
+    fly.add_argument("--seed", type=_seed, default=0, help="env seed: terrain and initial push (default 0)")
+    fly.add_argument(
+        "--gif", metavar="FILE.gif", type=lambda text: Path(text).absolute(), help="also write the flight as a GIF"
+    )
     fly.set_defaults(run=_fly)
+
+    phrases = commands.add_parser("phrases", help="list the region phrases an instruction may use")
+    phrases.add_argument("language", nargs="?", help="one language code (en, te, ta, ml); default: all")
+    phrases.set_defaults(run=_phrases)
 
     off_path = commands.add_parser(
         "off-path",
@@ -336,6 +407,9 @@ def main(argv: list[str] | None = None) -> int:
     compare.set_defaults(run=_compare)
 
     args = parser.parse_args(argv)
+    root = project_root(Path.cwd())
+    if root is not None:  # the project's files are found from any folder inside it
+        os.chdir(root)
     try:
         return args.run(args)
     except InstructionError as error:

@@ -160,8 +160,17 @@ def runs_by_algo(document) -> dict[str, tuple[str, dict[str, dict], dict]]:
 
 def trained_with(params: dict) -> dict:
     """The params a run trains and evaluates with: the other algorithms' sections left out, as the
-    stages leave them out (``${algo}`` in dvc.yaml), so that tuning SAC does not date a PPO run."""
-    return {key: value for key, value in params.items() if key not in ALGOS or key == params["algo"]}
+    stages leave them out (``${algo}`` in dvc.yaml), so that tuning SAC does not date a PPO run; and
+    the selected one's ``per_backend`` hyperparameters of its backend merged into ``hyperparameters``,
+    as ``pipeline.params`` merges them (a run from before ``per_backend`` held them there)."""
+    kept = {key: value for key, value in params.items() if key not in ALGOS or key == params["algo"]}
+    section = kept.get(params["algo"])
+    if isinstance(section, dict) and "per_backend" in section:
+        section = dict(section)
+        own = (section.pop("per_backend") or {}).get(section.get("backend", "sb3")) or {}
+        section["hyperparameters"] = {**section.get("hyperparameters", {}), **own}
+        kept[params["algo"]] = section
+    return kept
 
 
 def _by_seed(document, condition: str = AGENT) -> tuple[dict[str, dict[int, dict[str, dict]]], list[str]]:

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from pipeline.errors import PipelineError
 from pipeline.lexicon import normalize
 from pipeline.render import FRAME_SHAPE, area_downsample
 
@@ -191,10 +192,19 @@ class BimodalEncoder(nn.Module):
                 f"{folder} lacks {', '.join(missing)}; the encoders are made by the 'train_encoders' stage: "
                 "run `dvc repro train_encoders`"
             )
-        config = EncoderConfig.from_dict(json.loads((folder / CONFIG_FILE).read_text(encoding="utf-8")))
-        vocabulary = CharVocabulary(json.loads((folder / VOCABULARY_FILE).read_text(encoding="utf-8")))
-        model = cls(config, vocabulary)
-        model.load_state_dict(torch.load(folder / WEIGHTS_FILE, weights_only=True))
+        reading = folder / CONFIG_FILE
+        try:
+            config = EncoderConfig.from_dict(json.loads(reading.read_text(encoding="utf-8")))
+            reading = folder / VOCABULARY_FILE
+            vocabulary = CharVocabulary(json.loads(reading.read_text(encoding="utf-8")))
+            model = cls(config, vocabulary)
+            reading = folder / WEIGHTS_FILE
+            model.load_state_dict(torch.load(reading, weights_only=True))
+        except Exception as error:  # truncated, edited or another version's: one line naming the file
+            raise PipelineError(
+                f"{reading} is damaged ({type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}); "
+                "the encoders are made by the 'train_encoders' stage: run `dvc repro train_encoders`"
+            ) from None
         return model.eval()
 
 

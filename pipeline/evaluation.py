@@ -408,3 +408,36 @@ def pilot_policy(runs: Sequence[EpisodeRun]) -> np.ndarray:
 
     pilot = ScriptedPilot()
     return np.stack([pilot.act(run.env.unwrapped) for run in runs])
+
+
+def route_length_table(routes: int = 20, first_seed: int = 0) -> str:
+    """Fly the pilot on ``routes`` random routes of each length the route rule allows
+    (``pipeline.routes``), through the regions the holdout suite draws from; a Markdown table of
+    success and steps per length: how close the longest allowed path comes to the step limit."""
+    from pipeline.episodes import run_episode
+    from pipeline.pilot import ScriptedPilot
+    from pipeline.routes import MAX_WAYPOINTS, MIN_WAYPOINTS, random_route
+
+    env, lexicon = gym.make("GuidedLunarLander-v0"), default_lexicon()
+    rng = np.random.default_rng(first_seed)
+    lines = [
+        f"Scripted pilot (noise-free) on {routes} random routes a length through {', '.join(HOLDOUT_REGIONS)}; "
+        f"env seeds from {first_seed}; the step limit is 1,000.",
+        "",
+        "| waypoints | episodes | success | median steps | 95th percentile steps | most steps |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    lengths = range(MIN_WAYPOINTS, MAX_WAYPOINTS + 1)
+    with tqdm(total=routes * len(lengths), desc="pilot episodes", unit="ep") as bar:
+        for length in lengths:
+            results = []
+            for index in range(routes):
+                path = lexicon.make_path(random_route(rng, length, length, HOLDOUT_REGIONS), "en")
+                results.append(run_episode(env, ScriptedPilot().policy(env), seed=first_seed + index, instruction=path))
+                bar.update()
+            steps = np.array([r.steps for r in results])
+            lines.append(
+                f"| {length} | {len(results)} | {np.mean([r.success for r in results]):.0%} | {np.median(steps):.0f} | "
+                f"{np.percentile(steps, 95):.0f} | {steps.max()} |"
+            )
+    return "\n".join(lines)

@@ -7,6 +7,8 @@ scripts: waypoints reached in grey, the current target highlighted, the rest in 
 
 from __future__ import annotations
 
+import os
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +18,7 @@ from PIL import Image, ImageDraw
 
 from pipeline.agents import make_guided_env
 from pipeline.episodes import EpisodeResult, run_episode
+from pipeline.evaluation import SLIP_STEPS, PathKeeping
 from pipeline.fonts import font_for
 from pipeline.lexicon import Instruction, Waypoint
 
@@ -37,6 +40,14 @@ class Flight:
     """(env step, waypoint) for each waypoint reached after the start."""
     frames: list[tuple[np.ndarray, int]] = field(default_factory=list)
     """(RGB frame, waypoints reached at that step) every ``GIF_EVERY`` steps, when recorded."""
+    off_path_steps: int = 0
+    longest_stray: int = 0
+    """The longest run of steps off the path outside the leg's box (``pipeline.evaluation.PathKeeping``)."""
+
+    @property
+    def faithful(self) -> bool:
+        """A success that kept to the path, as the evaluation counts it (``pipeline.evaluation``)."""
+        return self.result.success and self.longest_stray <= SLIP_STEPS
 
     @property
     def outcome(self) -> str:
@@ -64,8 +75,10 @@ def fly(
     reached: list[tuple[int, Waypoint]] = []
     frames: list[tuple[np.ndarray, int]] = []
     state = {"step": -1, "reached": 1}
+    keeping = PathKeeping(path.regions)
 
     def on_step(info: dict) -> None:
+        keeping(info)
         state["step"] += 1
         while state["reached"] < info["waypoints_reached"]:
             waypoint = path.waypoints[state["reached"]]
@@ -87,7 +100,7 @@ def fly(
     if record_frames:  # the last frame, whatever its step
         frames.append((lander.render(), result.waypoints_reached))
     env.close()
-    return Flight(result, reached, frames)
+    return Flight(result, reached, frames, keeping.off_path_steps, keeping.longest_stray)
 
 
 def _caption_lines(path: Instruction, width: int) -> list[list[tuple[str, str, int]]]:
@@ -141,6 +154,22 @@ def write_gif(images: list[Image.Image], file: str | Path) -> None:
     """An endlessly looping GIF that plays the frames in real time (one palette for all frames)."""
     palette = images[len(images) // 2].quantize(colors=64, method=Image.Quantize.MEDIANCUT)
     frames = [image.quantize(palette=palette, dither=Image.Dither.NONE) for image in images]
-    frames[0].save(
-        file, save_all=True, append_images=frames[1:], duration=GIF_FRAME_MS, loop=0, optimize=False, disposal=1
-    )
+    file = Path(file)
+    # Written beside the file and renamed over it: a reader never sees half a GIF, nor two writers' mix.
+    descriptor, name = tempfile.mkstemp(prefix=f".{file.name}.", suffix=".partial", dir=file.parent)
+    os.close(descriptor)
+    partial = Path(name)
+    try:
+        frames[0].save(
+            partial,
+            format="GIF",
+            save_all=True,
+            append_images=frames[1:],
+            duration=GIF_FRAME_MS,
+            loop=0,
+            optimize=False,
+            disposal=1,
+        )
+        os.replace(partial, file)
+    finally:
+        partial.unlink(missing_ok=True)

@@ -29,11 +29,15 @@ from pathlib import Path
 
 from pipeline.errors import PipelineError
 from pipeline.regions import GOAL_REGION, REGIONS, START_REGION
+from pipeline.routes import route_problem
 
 WAYPOINT_SEPARATOR = ","
 # Written between waypoints by mistake: an unknown waypoint holding one gets a hint to use commas.
 OTHER_SEPARATORS = (";", "|", "/", "→", "->", "、", "،", "，", "；")
 CLOSEST_MATCHES = 3  # how many valid phrases an unknown-phrase error suggests
+CLOSE_ENOUGH = 0.5  # difflib's similarity ratio from which a phrase is suggested at all
+QUOTED_CHARS = 80  # an error quotes at most this much of what was typed
+MAX_INSTRUCTION_CHARS = 1000  # far above the longest valid path (8 waypoints of at most ~30 characters)
 
 _ZWJ = "\u200d"
 _INVISIBLE = dict.fromkeys(map(ord, "\u200b\u200c\u200d\u2060\ufeff"))  # ZWSP, ZWNJ, ZWJ, WJ, BOM
@@ -63,6 +67,14 @@ def normalize(text: str) -> str:
             text = text.replace(consonant + _VIRAMA_ML + _ZWJ, chillu)
     text = unicodedata.normalize("NFC", text.translate(_INVISIBLE))
     return " ".join(text.casefold().split())
+
+
+def quoted(text: str, limit: int = QUOTED_CHARS) -> str:
+    """``text`` quoted for an error message, cut to ``limit`` characters (its length said)."""
+    text = str(text)
+    if len(text) <= limit:
+        return repr(text)
+    return f"{text[:limit]!r}... ({len(text):,} characters)"
 
 
 def scripts_of(text: str) -> set[str]:
@@ -168,7 +180,7 @@ class Lexicon:
 
     def check_region(self, region: str) -> str:
         if region not in self.regions:
-            raise InstructionError(f"unknown region {region!r}; valid regions: {', '.join(self.regions)}")
+            raise InstructionError(f"unknown region {quoted(region)}; valid regions: {', '.join(self.regions)}")
         return region
 
     def phrase(self, region: str, language: str) -> str:
@@ -192,18 +204,23 @@ class Lexicon:
             separator = next((sep for sep in OTHER_SEPARATORS if sep in phrase), None)
             if separator is not None:
                 raise InstructionError(
-                    f"unknown waypoint {text.strip()!r}: separate waypoints with commas, not {separator!r}"
+                    f"unknown waypoint {quoted(text.strip())}: separate waypoints with commas, not {separator!r}"
                 )
             foreign = sorted(scripts_of(phrase) - set(self.scripts.values()))
             if foreign:
                 supported = ", ".join(f"{self.language_names[c]} ({self.scripts[c]} script)" for c in self.languages)
                 raise InstructionError(
-                    f"unknown waypoint {text.strip()!r}: no phrases in {' or '.join(foreign)} script "
+                    f"unknown waypoint {quoted(text.strip())}: no phrases in {' or '.join(foreign[:3])} script "
                     f"(supported: {supported})"
                 )
-            close = difflib.get_close_matches(phrase, self._lookup, n=CLOSEST_MATCHES, cutoff=0.0)
+            close = difflib.get_close_matches(phrase, self._lookup, n=CLOSEST_MATCHES, cutoff=CLOSE_ENOUGH)
+            if not close:
+                raise InstructionError(
+                    f"unknown waypoint {quoted(text.strip())}: no phrase of the lexicon is close to it; "
+                    f"`guided-lander phrases` lists them ({', '.join(self.languages)})"
+                )
             raise InstructionError(
-                f"unknown waypoint {text.strip()!r}; closest valid phrases: "
+                f"unknown waypoint {quoted(text.strip())}; closest valid phrases: "
                 + ", ".join(f"{c!r} ({self._lookup[c][1]}: {self._lookup[c][0]})" for c in close)
             )
         region, language = self._lookup[phrase]
@@ -218,6 +235,11 @@ class Lexicon:
         :raises InstructionError: with a message that says what is wrong.
         :raises TypeError: if ``instruction`` is not a str.
         """
+        if isinstance(instruction, str) and len(instruction) > MAX_INSTRUCTION_CHARS:
+            raise InstructionError(
+                f"instruction of {len(instruction):,} characters; a path is at most {MAX_INSTRUCTION_CHARS:,}: "
+                f"{quoted(instruction)}"
+            )
         if not normalize(instruction):
             raise InstructionError(
                 "empty instruction; write waypoints separated by commas, e.g. "
@@ -227,7 +249,7 @@ class Lexicon:
         for position, part in enumerate(parts, start=1):
             if not normalize(part):
                 raise InstructionError(
-                    f"empty waypoint at position {position} of {instruction!r} (two commas in a row?)"
+                    f"empty waypoint at position {position} of {quoted(instruction)} (two commas in a row?)"
                 )
         return self.path(self.waypoint(part) for part in parts)
 
@@ -252,6 +274,9 @@ class Lexicon:
                     f"waypoints {position - 1} and {position} both name {a.region!r} "
                     f"({a.text!r}, {b.text!r}); consecutive waypoints must differ"
                 )
+        problem = route_problem([w.region for w in waypoints])
+        if problem is not None:
+            raise InstructionError(problem)
         return Instruction(waypoints)
 
     def make_path(self, regions: Sequence[str], languages: str | Sequence[str]) -> Instruction:

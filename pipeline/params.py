@@ -26,6 +26,30 @@ MAX_EPISODES_PER_PATH = 1000  # evaluation episode numbers get 3 digits of the e
 MAX_SEED = 2**32 - 1  # numpy's and Stable-Baselines3's seeding takes 32 bits
 MAX_DOWNSAMPLE = 200  # the frame's height: beyond it the pooled frame has no pixel row left
 MAX_HOLDOUT_PATHS = 500  # paths numbered below 1000, like the paper's, in the evaluation seeds
+# Upper bounds that stop a typo (1e12 for 1e6) before it allocates or runs for ever, each far above
+# what a paper-scale run needs (the paper trains up to 50 million env steps: 1e8 passes).
+MAX_STEPS = 1_000_000_000  # env steps of a training, between evaluations, between checkpoints
+MAX_EPISODES = 1_000_000  # pilot episodes of collect
+MAX_FRAMES_PER_REGION = 100_000  # 900,000 PNG frames in all
+MAX_PAIRS = 10_000_000  # pairs per language
+MAX_EPOCHS = 100_000
+MAX_BATCH = 1_000_000
+MAX_ENVS = 1024
+MAX_BUFFER = 1_000_000_000  # replay buffer transitions (the memory it needs is checked before training)
+SECTIONS = (
+    "seed",
+    "collect",
+    "pairs",
+    "data_report",
+    "encoders",
+    "algo",
+    "curricula",
+    "training",
+    "sac",
+    "ppo",
+    "ddpg",
+    "evaluate",
+)
 
 
 class ParamsError(PipelineError, ValueError):
@@ -117,11 +141,11 @@ def limits(
 
 @dataclass(frozen=True)
 class CollectParams(_Recorded):
-    episodes: int = limits(1)
+    episodes: int = limits(1, MAX_EPISODES)
     """Episodes the scripted pilot flies, cycling through ``routes``."""
-    frames_per_region: int = limits(1)
+    frames_per_region: int = limits(1, MAX_FRAMES_PER_REGION)
     """Frames kept per region (balanced sampling)."""
-    frame_every: int = limits(1)
+    frame_every: int = limits(1, 1000)
     """Only every n-th step of an episode is a candidate frame (neighbouring frames look alike)."""
     noise: float = limits(0.0)
     """Standard deviation of the pilot's action noise (diverse positions, tilts, flames)."""
@@ -135,7 +159,7 @@ class CollectParams(_Recorded):
 @dataclass(frozen=True)
 class PairsParams(_Recorded):
     languages: tuple[str, ...]
-    per_language: int = limits(2)
+    per_language: int = limits(2, MAX_PAIRS)
     """Image-text pairs per language, half true and half false (the paper: 876)."""
     split: dict[str, float]
     """Share of frames in each of train, validation, test."""
@@ -143,21 +167,21 @@ class PairsParams(_Recorded):
 
 @dataclass(frozen=True)
 class DataReportParams(_Recorded):
-    samples: int = limits(2)
+    samples: int = limits(2, 1000)
     """Sample pairs shown in the picture, half true and half false."""
 
 
 @dataclass(frozen=True)
 class EncodersParams(_Recorded):
-    embedding_dim: int = limits(1)
+    embedding_dim: int = limits(1, 4096)
     downsample: int = limits(1, MAX_DOWNSAMPLE)
     """Area-pooling factor the CNN applies to the 200 x 300 frame first."""
-    epochs: int = limits(1)
-    batch_size: int = limits(1)
+    epochs: int = limits(1, MAX_EPOCHS)
+    batch_size: int = limits(1, MAX_BATCH)
     learning_rate: float = limits(1e-12)
     margin: float = limits(-1.0, 1.0)
     """``CosineEmbeddingLoss`` margin: false pairs are pushed below this cosine."""
-    patience: int = limits(1)
+    patience: int = limits(1, MAX_EPOCHS)
     """Stop after this many epochs without a better validation loss."""
 
 
@@ -196,10 +220,10 @@ class AlgoParams(_Recorded):
 
 @dataclass(frozen=True)
 class TrainingParams(_Recorded):
-    eval_every: int = limits(1)
+    eval_every: int = limits(1, MAX_STEPS)
     """Env steps between evaluations on the curriculum's paths."""
-    eval_episodes: int = limits(1)
-    checkpoint_every: int = limits(1)
+    eval_episodes: int = limits(1, MAX_EPISODES_PER_PATH)
+    checkpoint_every: int = limits(1, MAX_STEPS)
     """Env steps between checkpoints (model and replay buffer) that an interrupted run resumes from."""
     shaping: float = limits(0.0, default=0.0)
     """Training reward only: the paper's plus this much per world unit of progress along the path
@@ -227,7 +251,7 @@ class TrainingParams(_Recorded):
     part_way: float = limits(0.0, 1.0, default=0.0)
     """Share of training episodes that start part way along their path, at a random waypoint
     between the first and the last, in its region (``pipeline.env``); 0: all start at top center."""
-    pilot_steps: int = limits(0, default=0)
+    pilot_steps: int = limits(0, MAX_STEPS, default=0)
     """Off-policy algorithms (SAC, DDPG): the scripted pilot flies this many of the first env steps
     in place of the uniform random actions SB3 takes before ``learning_starts``; its transitions stay
     in the replay buffer (``pipeline.agents.piloted``). PPO: the pilot flies this many env steps
@@ -366,6 +390,9 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     """Validate a params document (the content of ``params.yaml``)."""
     if not isinstance(document, Mapping):
         raise ParamsError(f"{PARAMS_FILE} must be a mapping of sections")
+    unknown = sorted(str(name) for name in set(document) - set(SECTIONS))
+    if unknown:
+        raise ParamsError(f"{PARAMS_FILE}: unknown section(s) {unknown}; valid sections: {', '.join(SECTIONS)}")
     seed = document.get("seed")
     low, high = (next(f for f in fields(Params) if f.name == "seed").metadata[k] for k in ("low", "high"))
     if isinstance(seed, bool) or not isinstance(seed, int) or not low <= seed <= high:
@@ -468,11 +495,11 @@ HYPERPARAMETER_RANGES = {
     "gamma": (0.0, 1.0, True),
     "tau": (0.0, 1.0, True),
     "gae_lambda": (0.0, 1.0, False),
-    "batch_size": (1, None, False),
-    "buffer_size": (1, None, False),
-    "n_steps": (1, None, False),
-    "n_epochs": (1, None, False),
-    "learning_starts": (0, None, False),
+    "batch_size": (1, MAX_BATCH, False),
+    "buffer_size": (1, MAX_BUFFER, False),
+    "n_steps": (1, MAX_STEPS, False),
+    "n_epochs": (1, MAX_EPOCHS, False),
+    "learning_starts": (0, MAX_STEPS, False),
 }
 
 # Keyword arguments that pipeline.agents sets itself, never params.
@@ -540,6 +567,7 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
         "per_curriculum",
         "action_noise_sigma",
         "backend",
+        "per_backend",
         "workers",
     )
     section = _Section(document, name, keys)
@@ -548,6 +576,18 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     if backend not in BACKENDS:
         raise ParamsError(f"{PARAMS_FILE}: '{name}.backend' is {backend!r}; valid backends: {', '.join(BACKENDS)}")
     hyperparameters = _check_hyperparameters(section.get("hyperparameters"), f"{name}.hyperparameters", name, backend)
+    # Hyperparameters that only one backend's class takes (SBX's qf_learning_rate), used when it trains:
+    # `-S ddpg.backend=sb3` then needs no other change.
+    per_backend = section.values.get("per_backend") or {}
+    if not isinstance(per_backend, Mapping) or set(per_backend) - set(BACKENDS):
+        raise ParamsError(
+            f"{PARAMS_FILE}: '{name}.per_backend' must map backends ({', '.join(BACKENDS)}) to hyperparameters, "
+            f"not {per_backend!r}"
+        )
+    for other, values in per_backend.items():
+        checked = _check_hyperparameters(values, f"{name}.per_backend.{other}", name, other)
+        if other == backend:
+            hyperparameters.update(checked)
     own = section.values.get("per_curriculum") or {}  # left out, or a key with nothing under it
     if not isinstance(own, Mapping) or set(own) - set(curricula):
         named = sorted(set(own) - set(curricula)) if isinstance(own, Mapping) else own
@@ -563,10 +603,10 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
     if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
         raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
     sigma = section.values.get("action_noise_sigma")
-    n_envs = section.integer("n_envs", 1)
+    n_envs = section.integer("n_envs", 1, MAX_ENVS)
     workers = section.integer("workers", 1, n_envs) if "workers" in section.values else 1
     return AlgoParams(
-        steps={c: steps.integer(c, 1) for c in curricula},
+        steps={c: steps.integer(c, 1, MAX_STEPS) for c in curricula},
         n_envs=n_envs,
         net_arch=tuple(net_arch),
         hyperparameters=hyperparameters,

@@ -19,7 +19,9 @@ from pipeline.regions import GOAL_REGION, REGIONS, START_REGION, grid_position
 
 Route = tuple[str, ...]
 
-MIN_WAYPOINTS, MAX_WAYPOINTS = 3, 8  # the paper's paths have 3 to 7
+# The paper's paths have 3 to 7 waypoints. 8 is the longest this project draws and checks: the
+# scripted pilot flies its 8-waypoint holdout routes within the 1,000-step limit (docs/design.md).
+MIN_WAYPOINTS, MAX_WAYPOINTS = 3, 8
 
 
 def neighbours(region: str) -> tuple[str, ...]:
@@ -32,14 +34,31 @@ def neighbours(region: str) -> tuple[str, ...]:
     )
 
 
+def route_problem(route: Sequence[str]) -> str | None:
+    """What makes ``route`` invalid (the rule it breaks, in words), or None for a valid route: the
+    one rule for instructions, the env and the route generator (module docstring)."""
+    if not MIN_WAYPOINTS <= len(route) <= MAX_WAYPOINTS:
+        return (
+            f"a path has {MIN_WAYPOINTS} to {MAX_WAYPOINTS} waypoints, the start and the landing included "
+            f"(the longest that a flight of at most 1,000 steps is checked to fly), not {len(route)}"
+        )
+    if route[0] != START_REGION:
+        return f"a path starts at {START_REGION!r}, where the lander starts, not {route[0]!r}"
+    if route[-1] != GOAL_REGION:
+        return f"a path ends at {GOAL_REGION!r}, the landing pad, not {route[-1]!r}"
+    for position, (a, b) in enumerate(zip(route, route[1:], strict=False), start=2):
+        if b not in neighbours(a):
+            return (
+                f"waypoint {position - 1} ({a!r}) to waypoint {position} ({b!r}): each waypoint must be a "
+                f"neighbouring region of the one before (sharing a side or a corner), so that a flight can keep "
+                f"to the path; from {a!r}: {', '.join(neighbours(a))}"
+            )
+    return None
+
+
 def is_valid_route(route: Sequence[str]) -> bool:
     """Starts at top center, ends at bottom center, every step to a neighbouring region."""
-    return (
-        MIN_WAYPOINTS <= len(route) <= MAX_WAYPOINTS
-        and route[0] == START_REGION
-        and route[-1] == GOAL_REGION
-        and all(b in neighbours(a) for a, b in zip(route, route[1:], strict=False))
-    )
+    return route_problem(route) is None
 
 
 def flies_upward(route: Sequence[str]) -> bool:

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from pipeline.integrity import file_md5
 from pipeline.stages import outputs
 
 SHIPPED = Path("models/shipped")
@@ -51,10 +52,6 @@ NOT_FOR_INFERENCE = [
 ]
 FINGERPRINT_SEED = 0
 FINGERPRINT_OBSERVATIONS = 16
-
-
-def file_md5(file: Path) -> str:
-    return hashlib.md5(file.read_bytes()).hexdigest()
 
 
 def folder_md5s(folder: Path) -> dict[str, str]:
@@ -125,6 +122,17 @@ def agent_source(curriculum: str, root: Path = Path(".")) -> AgentSource | None:
     return None
 
 
+def shipped_model_md5(agent_dir: Path) -> str | None:
+    """The md5 ``shipped.json`` records for the shipped agent in ``agent_dir``
+    (``models/shipped/<curriculum>``), None if it lists none."""
+    manifest = Path(agent_dir).parent / MANIFEST
+    try:
+        agents = json.loads(manifest.read_text())["agents"]
+        return agents[Path(agent_dir).name]["files"]["model.zip"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
 def shipped_curricula(root: Path = Path(".")) -> list[str]:
     """The curricula the shipped manifest lists (none when nothing is shipped)."""
     manifest = Path(root) / SHIPPED / MANIFEST
@@ -154,7 +162,7 @@ def ship(curricula: list[str], root: Path = Path(".")) -> dict:
         shipped.mkdir()
         shutil.copy2(source / RECORD_FILE, shipped / RECORD_FILE)
         save_for_inference(model, shipped / MODEL_FILE)
-        reloaded, _, _ = load_agent(shipped, target / ENCODERS)
+        reloaded, _, _ = load_agent(shipped, target / ENCODERS, model_md5=file_md5(shipped / MODEL_FILE))
         if not np.array_equal(fingerprint_actions(reloaded), actions):
             raise RuntimeError(
                 f"the {curriculum} agent saved for inference acts unlike the trained one; nothing shipped"

@@ -23,6 +23,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper, VecEnvIndices
 
+from pipeline.processes import die_with_parent
+
 START_METHOD = "forkserver"  # as SB3's SubprocVecEnv: no fork of a process that runs threads (JAX)
 
 
@@ -50,6 +52,7 @@ _COMMANDS: dict[str, Callable[..., Any]] = {
 def _work(remote, parent_remote, make: CloudpickleWrapper) -> None:
     """A worker's loop: build its VecEnv, then run the commands the parent sends on it."""
     parent_remote.close()
+    die_with_parent()  # a training killed before it closes its envs takes its workers with it
     try:
         venv = make.var()
         remote.send(("ok", (venv.num_envs, venv.observation_space, venv.action_space)))

@@ -64,9 +64,10 @@ def test_default_catalogue_is_the_training_paths_in_the_configured_languages():
 
 def test_paths_as_instructions_or_routes():
     env = GuidedLunarLander(
-        paths=["top center, మధ్య కుడి, bottom center", ["top center", "top left", "bottom center"]], languages=["ta"]
+        paths=["top center, మధ్య కుడి, bottom center", ["top center", "top left", "middle left", "bottom center"]],
+        languages=["ta"],
     )
-    assert [p.languages for p in env.paths] == [("en", "te", "en"), ("ta", "ta", "ta")]
+    assert [p.languages for p in env.paths] == [("en", "te", "en"), ("ta",) * 4]
 
 
 def test_reset_draws_paths_from_the_catalogue_and_is_seeded():
@@ -111,7 +112,7 @@ def test_reset_with_an_instruction_and_the_info_it_reports():
 def test_a_bad_instruction_fails_before_any_physics():
     env = GuidedLunarLander()
     with pytest.raises(InstructionError, match="closest valid phrases"):
-        env.reset(seed=0, options={"instruction": "top center, nowhere, bottom center"})
+        env.reset(seed=0, options={"instruction": "top center, middle centr, bottom center"})
     assert env.lander is None  # the world was never built
 
 

@@ -29,7 +29,7 @@ from pipeline.evaluation import (
     wilson_interval,
 )
 from pipeline.guidance import SENSORS
-from pipeline.lexicon import default_lexicon
+from pipeline.lexicon import Instruction, Waypoint, default_lexicon
 from pipeline.params import parse_params
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import region_of
@@ -289,7 +289,9 @@ class TourPilot(ScriptedPilot):
 
     def __init__(self, env) -> None:
         super().__init__()
-        self.tour = PathProgress(default_lexicon().make_path(self.TOUR, "en"))
+        # Longer than an instruction may be (9 waypoints): built as it is, not parsed.
+        lexicon = default_lexicon()
+        self.tour = PathProgress(Instruction(tuple(Waypoint(r, "en", lexicon.phrase(r, "en")) for r in self.TOUR)))
         self.instructed = env.unwrapped.reward_fn
 
     def act(self, env):

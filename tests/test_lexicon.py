@@ -33,7 +33,7 @@ def test_decomposed_unicode_parses_like_composed():
     # Tamil "ோ" (U+0BCB) decomposes to U+0BC6 U+0BBE.
     phrases = {r: f"கோ {r}" for r in REGIONS}
     lexicon = Lexicon({"languages": {"ta": {"name": "Tamil", "script": "Tamil", "phrases": phrases}}})
-    composed = "கோ top center, கோ bottom center"
+    composed = "கோ top center, கோ middle center, கோ bottom center"
     decomposed = unicodedata.normalize("NFD", composed)
     assert decomposed != composed
     assert lexicon.parse(decomposed) == lexicon.parse(composed)
@@ -112,8 +112,8 @@ def test_unknown_language_names_the_valid_ones():
 
 
 def test_make_path_writes_one_language_per_waypoint():
-    path = LEXICON.make_path(["top center", "top left", "bottom center"], ["ml", "en", "ta"])
-    assert path.languages == ("ml", "en", "ta")
+    path = LEXICON.make_path(["top center", "top left", "middle left", "bottom center"], ["ml", "en", "ta", "te"])
+    assert path.languages == ("ml", "en", "ta", "te")
     assert parse_instruction(path.instruction) == path
 
 

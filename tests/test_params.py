@@ -1,3 +1,5 @@
+import copy
+
 import pytest
 from conftest import ROOT, with_overrides
 
@@ -37,7 +39,7 @@ def test_the_default_params_are_valid():
         ),
         (
             {"sac": {"per_curriculum": {"telugu": {"batch_size": 0}}}},
-            r"'sac.per_curriculum.telugu.batch_size' must be a number in \[1, inf\)",
+            r"'sac.per_curriculum.telugu.batch_size' must be a number in \[1, 1e\+06\]",
         ),
         ({"sac": {"per_curriculum": [128]}}, r"'sac.per_curriculum' must map curricula .* not \[128\]"),
         (
@@ -46,7 +48,7 @@ def test_the_default_params_are_valid():
         ),
         ({"evaluate": {"ablation_episodes": 1001}}, r"'evaluate.ablation_episodes' must be an integer in \[1, 1000\]"),
         ({"seed": "zero"}, "'seed' must be an integer"),
-        ({"collect": {"episodes": 0}}, "'collect.episodes' must be an integer >= 1"),
+        ({"collect": {"episodes": 0}}, "'collect.episodes' must be an integer in \\[1, 1000000\\]"),
         ({"collect": {"noise": "high"}}, "'collect.noise' must be a number"),
         ({"collect": {"frame_evry": 5}}, r"unknown key\(s\) \['frame_evry'\] in 'collect'; allowed: episodes"),
         ({"collect": {"routes": ["top center, middle centre, bottom center"]}}, "closest valid phrases"),
@@ -139,3 +141,17 @@ def test_every_number_in_the_params_has_its_limits_declared_with_its_field():
     undeclared = [f"{name}.{f.name}" for name, f in numeric if f.metadata.get("low") is None]
     # AlgoParams is read by its own reader (steps per curriculum, hyperparameters against the classes).
     assert [key for key in undeclared if not key.startswith("AlgoParams.")] == []
+
+
+def test_ddpg_switches_backend_with_one_param_its_backends_own_hyperparameters_following(default_params_document):
+    document = copy.deepcopy(default_params_document)
+    assert parse_params(document).algos["ddpg"].hyperparameters["qf_learning_rate"] == 1e-3  # SBX's critic rate
+    document["ddpg"]["backend"] = "sb3"
+    sb3 = parse_params(document).algos["ddpg"]
+    assert sb3.backend == "sb3" and "qf_learning_rate" not in sb3.hyperparameters
+    document["ddpg"]["per_backend"] = {"jax": {}}
+    with pytest.raises(ParamsError, match=r"'ddpg.per_backend' must map backends \(sb3, sbx\)"):
+        parse_params(document)
+    document["ddpg"]["per_backend"] = {"sb3": {"qf_learning_rate": 1e-3}}
+    with pytest.raises(ParamsError, match=r"'ddpg.per_backend.sb3' has unknown \['qf_learning_rate'\]"):
+        parse_params(document)

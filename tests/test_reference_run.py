@@ -31,11 +31,10 @@ def read(path: str) -> dict | list:
     return json.loads((ROOT / path).read_text(encoding="utf-8"))
 
 
-def readme_block(marker: str) -> str:
-    match = re.search(
-        rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", (ROOT / "README.md").read_text(encoding="utf-8"), re.S
-    )
-    assert match, f"README.md has no <!-- {marker} --> block"
+def readme_block(marker: str, page: str = "README.md") -> str:
+    """The block between ``<!-- marker -->`` and ``<!-- /marker -->`` of a page of the repository."""
+    match = re.search(rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", (ROOT / page).read_text(encoding="utf-8"), re.S)
+    assert match, f"{page} has no <!-- {marker} --> block"
     return match.group(1).strip()
 
 
@@ -74,7 +73,7 @@ def test_encoder_and_embedding_metrics_have_their_schema():
 
 
 def reference_run_rows() -> list[str]:
-    """The README's seed-0 table, made from the committed metrics files."""
+    """The reference run's seed-0 table (docs/experiments/reference-run.md), made from the committed metrics files."""
     rows = []
     for curriculum in PARAMS.curricula:
         metrics = read(f"reports/eval/{curriculum}/metrics.json")
@@ -100,7 +99,7 @@ def reference_run_rows() -> list[str]:
 
 
 def test_the_readme_quotes_the_committed_metrics():
-    table = readme_block("reference-run").splitlines()
+    table = readme_block("reference-run", "docs/experiments/reference-run.md").splitlines()
     assert table[2:] == reference_run_rows()
 
 
@@ -172,7 +171,7 @@ EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the ea
 def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
     experiments = read(EXPERIMENTS_FILE)
     assert set(runs_by_algo(experiments)) == set(ALGOS)
-    assert readme_block("experiments") == averages_markdown(experiments).strip()
+    assert readme_block("experiments", "docs/experiments/ppo-ddpg-earlier.md") == averages_markdown(experiments).strip()
     page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
     assert comparison_markdown(experiments).strip() in page
 

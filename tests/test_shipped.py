@@ -9,6 +9,7 @@ from test_agents import quick
 
 from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent, make_model, make_training_env
 from pipeline.bench import in_backend
+from pipeline.integrity import file_md5
 from pipeline.params import ALGOS, BACKENDS
 from pipeline.shipped import (
     ENCODERS,
@@ -29,7 +30,12 @@ def tiny_agent(name, backend, params, guidance, folder):
     model = make_model(name, settings, make_training_env(["te"], settings.n_envs, guidance, seed=0), seed=0)
     folder.mkdir(parents=True)
     model.save(folder / MODEL_FILE)
-    record = {"algo": name, "settings": {"backend": backend}, "encoder_checksum": guidance.checksum}
+    record = {
+        "algo": name,
+        "settings": {"backend": backend},
+        "encoder_checksum": guidance.checksum,
+        "model_md5": file_md5(folder / MODEL_FILE),
+    }
     (folder / RECORD_FILE).write_text(json.dumps(record))
     return model
 
@@ -50,7 +56,7 @@ def test_an_agent_saved_for_inference_acts_as_the_trained_one(name, backend, par
     shipped.mkdir()
     shutil.copy(tmp_path / "trained" / RECORD_FILE, shipped / RECORD_FILE)
     save_for_inference(trained, shipped / MODEL_FILE)
-    reloaded, _, _ = load_agent(shipped, encoder_dir)
+    reloaded, _, _ = load_agent(shipped, encoder_dir, model_md5=file_md5(shipped / MODEL_FILE))
     np.testing.assert_array_equal(fingerprint_actions(reloaded), actions)
     full, reduced = (tmp_path / "trained" / MODEL_FILE).stat().st_size, (shipped / MODEL_FILE).stat().st_size
     if backend == "sbx":  # the critics and optimizer states stay behind

@@ -126,6 +126,27 @@ def test_embedding_report_writes_every_file_it_declares(project):
     assert 0.0 <= metrics["cross_language_agreement"] <= 1.0
 
 
+def markdown_tables(text: str) -> list[list[str]]:
+    """The tables of a Markdown page, each as its lines (a table: consecutive lines starting with '|')."""
+    tables, current = [], []
+    for line in [*text.splitlines(), ""]:
+        if line.startswith("|"):
+            current.append(line)
+        elif current:
+            tables.append(current)
+            current = []
+    return tables
+
+
+@pytest.mark.parametrize("page", ["reports/embeddings/README.md", "reports/README.md", "reports/data/counts.md"])
+def test_every_table_row_has_as_many_cells_as_its_header(project, page):
+    tables = markdown_tables((project / page).read_text(encoding="utf-8"))
+    assert tables, page
+    for table in tables:
+        cells = [len(line.strip().strip("|").split("|")) for line in table]
+        assert len(set(cells)) == 1, "\n".join(table)
+
+
 @pytest.mark.parametrize("curriculum", ["telugu", "multi", "generated"])
 def test_tiny_agents_are_trained_for_every_curriculum(project, tiny_params_document, curriculum):
     record = json.loads((project / "models/agents" / curriculum / "agent.json").read_text())
@@ -148,8 +169,20 @@ def test_metrics_and_plots_are_wired(project):
     plots = json.loads(dvc("plots", "show", "--json", cwd=project))
     assert not plots.get("errors"), plots.get("errors")  # every declared plot file is there
     assert "loss.tsv" in json.dumps(plots["data"]["encoder loss (paper Figure 6)"])
-    for curriculum in ("telugu", "multi", "generated"):  # SB3's own diagnostics, one plot each
-        assert f"reports/training/{curriculum}/diagnostics/plots/metrics/train/critic_loss.tsv" in plots["data"]
+    assert not any("diagnostics" in name for name in plots["data"])  # SB3's own: asked for by path
+    diagnostics = "reports/training/telugu/diagnostics/plots/metrics"
+    asked = json.loads(dvc("plots", "show", "--json", diagnostics, cwd=project))
+    assert f"{diagnostics}/train/critic_loss.tsv" in asked["data"]
+
+
+def test_the_headline_metrics_fit_a_terminal(project):
+    files = [
+        f"reports/eval/{c}/{rate}.json" for rate in ("success", "faithful") for c in ("telugu", "multi", "generated")
+    ]
+    shown = dvc("metrics", "show", *files, cwd=project)
+    lines = shown.strip().splitlines()
+    assert len(lines) == 1 + len(files) and max(map(len, lines)) <= 120, shown
+    assert "holdout" in lines[0] and "unseen_multi" in lines[0]
 
 
 @pytest.mark.parametrize(
@@ -260,6 +293,36 @@ def test_every_stage_reads_only_the_params_dvc_yaml_declares_for_it(project):
         assert undeclared == [], f"{stage} reads params that dvc.yaml does not declare for it"
 
 
+def test_outputs_and_experiments_move_between_machines_through_a_dvc_remote(project, tmp_path):
+    """As two machines share a run: the pipeline's outputs and an experiment pushed to a DVC remote
+    (a local folder) and a git remote (a bare repository), pulled into a fresh clone, read back."""
+    machine, origin, storage = tmp_path / "machine", tmp_path / "origin.git", tmp_path / "storage"
+    shutil.copytree(project, machine, symlinks=True)
+    run(["git", "init", "-q", "--bare", str(origin)], tmp_path)
+    dvc("remote", "add", "-d", "storage", str(storage), cwd=machine)
+    run(["git", "add", "-A"], machine)
+    run(["git", "commit", "-q", "-m", "the run"], machine)
+    run(["git", "remote", "add", "origin", str(origin)], machine)
+    run(["git", "push", "-q", "origin", "HEAD:main"], machine)
+    dvc("push", cwd=machine)
+    dvc("exp", "save", "-n", "shared-run", cwd=machine)
+    dvc("exp", "push", "origin", "shared-run", cwd=machine)
+
+    other = tmp_path / "other"
+    run(["git", "clone", "-q", "--branch", "main", str(origin), str(other)], tmp_path)
+    assert not (other / "models/agents/telugu").exists()
+    dvc("pull", cwd=other)
+    for folder in ("data/pairs", "models/encoders", "models/agents/telugu"):
+        assert file_bytes(other / folder) == file_bytes(machine / folder), folder
+    dvc("exp", "pull", "origin", "shared-run", cwd=other)
+    shown = json.loads(dvc("exp", "show", "--json", cwd=other))
+    (tmp_path / "runs.json").write_text(json.dumps(shown))
+    summary = run(
+        [sys.executable, "-m", "pipeline", "compare", "--seeds", "--input", str(tmp_path / "runs.json")], other
+    )
+    assert "| sac | telugu | seen | 0 |" in summary
+
+
 def test_second_repro_does_nothing(project):
     output = dvc("repro", cwd=project)
     assert "Running stage" not in output
@@ -325,6 +388,10 @@ def test_dvc_exp_run_with_another_algo_retrains_only_the_agents(project, tiny_pa
             assert record.get("pilot_cloning") == (cloning if algo == "ppo" else None)
 
 
+def file_bytes(folder: Path) -> dict[str, bytes]:
+    return {f.relative_to(folder).as_posix(): f.read_bytes() for f in sorted(folder.rglob("*")) if f.is_file()}
+
+
 def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:
     """A trained agent's learned arrays, its final evaluation, and its curves (steps and values)."""
     from pipeline.agents import algorithm
@@ -386,14 +453,16 @@ def test_a_training_killed_part_way_resumes_and_ends_as_if_never_stopped(project
 
 def test_a_stage_killed_after_a_curriculum_finished_does_not_train_it_again(project, tmp_path):
     """One after the other (GUIDED_LANDER_JOBS=1): killed once the first curriculum is done, the
-    stage's rerun in a workspace without its outputs (as a killed ``dvc exp run`` leaves it) puts
-    that curriculum's back as they were, record (wall time included) and curves, and trains the rest;
-    at the end no checkpoint is left."""
+    stage has not touched its outputs (they are swapped in when every curriculum is done); its rerun
+    in a workspace without them (as a killed ``dvc exp run`` leaves it) puts the finished
+    curriculum's as the stopped run made them, record (wall time included) and curves, and trains
+    the rest; at the end no checkpoint is left."""
     copy = tmp_path / "project"
     shutil.copytree(project, copy, symlinks=True)
     environment = {**stage_env(), "GUIDED_LANDER_JOBS": "1"}
     stage = [sys.executable, "-m", "pipeline.stages.train_agent"]
     checkpoints = copy / "models/checkpoints"
+    untouched = {c: file_bytes(copy / "models/agents" / c) for c in ("telugu", "multi", "generated")}
     training = subprocess.Popen(stage, cwd=copy, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 300
     while not list(checkpoints.glob("*/finished")) and training.poll() is None and time.monotonic() < deadline:
@@ -401,19 +470,18 @@ def test_a_stage_killed_after_a_curriculum_finished_does_not_train_it_again(proj
     training.send_signal(signal.SIGKILL)
     assert training.wait() == -signal.SIGKILL, "the stage ended before it was killed"
     (first,) = [folder.parent.name for folder in checkpoints.glob("*/finished")]
-    kept = {"record": (copy / "models/agents" / first / "agent.json").read_bytes()}
-    kept["outcome"] = training_outcome(copy, first)
+    # The outputs as they were (what the stopped run built is beside them, in .<curriculum>.building).
+    assert {c: file_bytes(copy / "models/agents" / c) for c in untouched} == untouched
+    finished = checkpoints / first / "finished"
+    kept = {"record": (finished / "model" / "agent.json").read_bytes(), "report": file_bytes(finished / "report")}
     for outputs in ("models/agents", "reports/training"):
         shutil.rmtree(copy / outputs)
 
     output = run(stage, copy, extra_env={"GUIDED_LANDER_JOBS": "1"})
-    assert f"{first} had finished in a run of the stage that was stopped: its outputs restored" in output, output
+    assert f"{first} had finished in a stopped run of the stage: its outputs restored" in output, output
     trained = [c for c in ("telugu", "multi", "generated") if re.search(rf"train_agent: \w+ on {c}, ", output)]
     assert sorted(trained) == sorted({"telugu", "multi", "generated"} - {first}), output
-    assert (copy / "models/agents" / first / "agent.json").read_bytes() == kept["record"]
-    parameters, final, curves = training_outcome(copy, first)
-    assert final == kept["outcome"][1] and curves == kept["outcome"][2]
-    for mine, theirs in zip(parameters, kept["outcome"][0], strict=True):
-        np.testing.assert_array_equal(mine, theirs)
+    assert (copy / "models/agents" / first / "agent.json").read_bytes() == kept["record"]  # the model's md5 in it
+    assert file_bytes(copy / "reports/training" / first) == kept["report"]
     assert all((copy / "models/agents" / c / "model.zip").exists() for c in trained)
-    assert not any(checkpoints.iterdir())
+    assert not [p for p in checkpoints.iterdir() if p.is_dir()]  # the runs' lock files stay beside

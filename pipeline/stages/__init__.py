@@ -8,6 +8,7 @@ from collections.abc import Callable
 
 from pipeline.errors import PipelineError
 from pipeline.params import STAGE_VARIABLE
+from pipeline.processes import stop_on_termination
 
 
 def run_stage(main: Callable[[], None]) -> None:
@@ -19,8 +20,12 @@ def run_stage(main: Callable[[], None]) -> None:
     # Its DVC name (``evaluate@telugu``), for the record of the params it reads (pipeline.params);
     # an environment variable, so that the processes it starts inherit it.
     os.environ[STAGE_VARIABLE] = "@".join([stage, *sys.argv[1:2]])
+    stop_on_termination()  # SIGTERM unwinds like Ctrl-C: the processes it started are stopped
     try:
         main()
     except (PipelineError, FileNotFoundError) as error:
         print(f"{stage}: error: {error}", file=sys.stderr)
         raise SystemExit(2) from None
+    except KeyboardInterrupt:
+        print(f"{stage}: stopped; its previous outputs are as they were", file=sys.stderr)
+        raise SystemExit(130) from None

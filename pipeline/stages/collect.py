@@ -143,7 +143,8 @@ def collect(params: CollectParams, seed: int, out: Path) -> pa.Table:
 
 def main() -> None:
     params = load_params()
-    table = collect(params.collect, params.seed, outputs.RAW)
+    with outputs.replacing(outputs.RAW) as (raw,):
+        table = collect(params.collect, params.seed, raw)
     print(f"collect: {table.num_rows} frames in {outputs.RAW / outputs.FRAMES_DIR}, index {outputs.FRAMES_INDEX}")
 
 

@@ -7,7 +7,6 @@ and ``counts.csv`` (the same counts in long form).
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -102,16 +101,17 @@ def main() -> None:
     params = load_params()
     frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
     pair_table = check_pairs(read_table(outputs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas(), frames)
-    out = outputs.DATA_REPORT
-    if out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    with outputs.replacing(outputs.DATA_REPORT) as (out,):
+        write_report(out, pair_table, frames, params)
+    print(f"data_report: {outputs.DATA_REPORT / 'pairs.png'}, {outputs.DATA_REPORT / 'counts.md'}")
+
+
+def write_report(out, pair_table, frames, params) -> None:
     samples = sample_pairs(pair_table, params.data_report.samples, params.pairs.languages, params.seed)
     pairs_picture(samples, frames, outputs.RAW).save(out / "pairs.png", optimize=True)
     markdown, long = count_tables(pair_table, frames)
     (out / "counts.md").write_text(markdown, encoding="utf-8")
     long.to_csv(out / "counts.csv", index=False)
-    print(f"data_report: {out / 'pairs.png'}, {out / 'counts.md'}")
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ Outputs in ``reports/embeddings/``:
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
@@ -225,11 +224,13 @@ def main() -> None:
     model = BimodalEncoder.load(outputs.ENCODERS)
     font_file("Latin")  # fail early, before the slow part, if the fonts are missing
     images = load_frames(frames, outputs.RAW)
-    out = outputs.EMBEDDINGS_REPORT
-    if out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True)
+    with outputs.replacing(outputs.EMBEDDINGS_REPORT) as (out,):
+        metrics = write_report(out, model, pairs, frames, images, params)
+    print(f"embedding_report: {json.dumps(metrics)}")
 
+
+def write_report(out, model, pairs, frames, images, params) -> dict:
+    """The stage's pages, pictures and tables in folder ``out``; its metrics."""
     metrics = embedding_metrics(model, pairs, frames, images)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
 
@@ -259,14 +260,16 @@ def main() -> None:
     table_md = table.to_markdown(index=False, floatfmt=".2f", missingval="not given")
     (out / "table2.md").write_text(table_md + "\n", encoding="utf-8")
 
-    retrieval = " | ".join(f"{lang} {value:.3f}" for lang, value in metrics["retrieval_top1"].items())
+    retrieval = "\n".join(
+        f"| image-to-text retrieval top-1, {lang} | {value:.3f} |" for lang, value in metrics["retrieval_top1"].items()
+    )
     page = f"""# What the encoders learned (test split)
 
 | metric | value |
 |---|---:|
 | pair accuracy (threshold {metrics["threshold"]:.3f}, chosen on validation) | {metrics["pair_accuracy"]:.3f} |
 | pair ROC-AUC of the cosine score | {metrics["pair_roc_auc"]:.3f} |
-| image-to-text retrieval top-1, per language | {retrieval} |
+{retrieval}
 | cross-language agreement | {metrics["cross_language_agreement"]:.3f} |
 
 {metrics["test_pairs"]} test pairs over {metrics["test_frames"]} test frames.
@@ -296,7 +299,7 @@ The paper's encoder put "middle left" at 0.98, i.e. nearly the same embedding as
 Numbers: `text_similarity.csv`.
 """
     (out / "README.md").write_text(page, encoding="utf-8")
-    print(f"embedding_report: {json.dumps(metrics)}")
+    return metrics
 
 
 if __name__ == "__main__":

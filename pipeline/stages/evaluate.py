@@ -11,6 +11,9 @@ ablations (``evaluate.ablation_episodes`` a path; ``pipeline.evaluation``). Outp
   share of steps off the path, episode length, and the paper's average (DVC metrics);
 * ``reports/eval/<curriculum>/pilot.json`` and ``ablations/<ablation>.json``: the same summary for
   the pilot and for each ablation (DVC metrics);
+* ``reports/eval/<curriculum>/success.json`` and ``faithful.json``: the agent's success and
+  faithful success per suite alone, the headline (``dvc metrics show reports/eval/*/success.json
+  reports/eval/*/faithful.json``);
 * ``reports/eval/<curriculum>/paths.csv``: one row per path, the agent's numbers and the pilot's
   and each ablation's success beside them (DVC plots);
 * ``data/eval/<curriculum>/episodes.parquet``: every episode with its trajectory (for the report).
@@ -21,13 +24,12 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-import shutil
 import sys
 from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 
-from pipeline.agents import agent_record, load_agent, monitored_env
+from pipeline.agents import checked_agent_record, load_agent, monitored_env
 from pipeline.datasets import write_table
 from pipeline.evaluation import (
     ABLATIONS,
@@ -45,16 +47,21 @@ from pipeline.evaluation import (
     pilot_policy,
     suite_metrics,
 )
+from pipeline.guidance import Guidance
 from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
+from pipeline.processes import die_with_parent
 from pipeline.stages import outputs, run_stage
 from pipeline.suites import paper_average
 
 EPISODES_FILE = "episodes.parquet"
+# The agent's success and faithful success per suite, one small metrics file each (DVC metrics).
+HEADLINE_FILES = {"success_rate": "success.json", "faithful_rate": "faithful.json"}
 
 
-def metrics_file(curriculum: str, condition: str):
-    """Where the summary of one condition (agent, pilot or an ablation) of a curriculum is written."""
-    folder = outputs.EVAL_REPORT / curriculum
+def metrics_file(curriculum: str, condition: str, folder=None):
+    """Where the summary of one condition (agent, pilot or an ablation) of a curriculum is written
+    (in its report folder, or in ``folder`` while the stage builds it)."""
+    folder = outputs.EVAL_REPORT / curriculum if folder is None else folder
     if condition == AGENT:
         return folder / "metrics.json"
     if condition == PILOT:
@@ -99,18 +106,14 @@ def main(argv: list[str] | None = None) -> None:
     curriculum = argv[0]
     languages = params.curricula[curriculum]
     settings = params.evaluate
-    record = agent_record(outputs.AGENTS / curriculum)  # a missing agent fails here, before any flight
+    # A missing, damaged or replaced agent fails here, before any flight.
+    record = checked_agent_record(outputs.AGENTS / curriculum)
+    Guidance(outputs.ENCODERS, expected_checksum=record["encoder_checksum"])
     suites = curriculum_suites(
         languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
     )
-    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
 
-    report, data = outputs.EVAL_REPORT / curriculum, outputs.EVAL_EPISODES / curriculum
-    for folder in (report, data):
-        if folder.exists():
-            shutil.rmtree(folder)
-        folder.mkdir(parents=True)
-
+    # Every flight first, before a file is written: the outputs are swapped in whole at the end.
     # The five conditions, each on the paper suites and on the holdout suite, are ten independent
     # jobs (every episode has its own seed, and each job's batches follow from its own episodes):
     # as many processes at once as there are cores, and the records are the same whatever the count
@@ -119,11 +122,20 @@ def main(argv: list[str] | None = None) -> None:
     jobs = [(condition, holdout) for holdout in (True, False) for condition in conditions]
     workers = min(len(jobs), os.cpu_count() or 1)
     if workers > 1:
-        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, context, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
             flights = pool.map(fly_condition, [curriculum] * len(jobs), *zip(*jobs, strict=True))
             flown = dict(zip(jobs, flights, strict=True))
     else:
         flown = {job: fly_condition(curriculum, *job) for job in jobs}
+    with outputs.replacing(outputs.EVAL_REPORT / curriculum, outputs.EVAL_EPISODES / curriculum) as (report, data):
+        summaries = write_outputs(report, data, flown, conditions, curriculum, record, suites, languages)
+    print_summaries(summaries, suites, curriculum, record["algo"])
+
+
+def write_outputs(report, data, flown, conditions, curriculum, record, suites, languages) -> dict:
+    """The stage's tables and metrics files in folders ``report`` and ``data``; the summaries."""
+    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
     records = [record for condition in conditions for holdout in (False, True) for record in flown[condition, holdout]]
     table = episodes_table(records)
     write_table(table, data / EPISODES_FILE, EPISODES_SCHEMA)
@@ -134,7 +146,9 @@ def main(argv: list[str] | None = None) -> None:
     summaries = {}
     for condition, group in frame.groupby("condition", sort=False):
         summaries[condition] = suite_metrics(group, paper if condition == AGENT else None)
-        write_json(metrics_file(curriculum, condition), summaries[condition])
+        write_json(metrics_file(curriculum, condition, report), summaries[condition])
+    for rate, file in HEADLINE_FILES.items():  # the headline alone: `dvc metrics show` of them fits a terminal
+        write_json(report / file, {name: entry[rate] for name, entry in summaries[AGENT].items()})
 
     rows = per_path(frame[frame.condition == AGENT]).drop(columns="condition")
     for condition in (PILOT, *ABLATIONS):
@@ -149,7 +163,10 @@ def main(argv: list[str] | None = None) -> None:
     rows["paper_reward"] = [paper_rewards[(s, n)] for s, n in zip(rows.suite, rows.path_number, strict=True)]
     rows.insert(0, "label", [f"{s} {n}" for s, n in zip(rows.suite, rows.path_number, strict=True)])
     rows.to_csv(report / "paths.csv", index=False)
+    return summaries
 
+
+def print_summaries(summaries: dict, suites: dict, curriculum: str, algo: str) -> None:
     for name in suites:
         m = summaries[AGENT][name]
         ablated = ", ".join(f"{a} {summaries[a][name]['success_rate']:.0%}" for a in ABLATIONS)

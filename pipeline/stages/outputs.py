@@ -1,5 +1,8 @@
 """Where each stage writes: one output folder per stage, named once here for all stages."""
 
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 RAW = Path("data/raw")  # stage collect
@@ -23,3 +26,55 @@ FIGURES = Path("reports/figures")  # stage report: its pictures
 def agent_dirs(curriculum: str) -> tuple[Path, Path, Path]:
     """(model folder, training report folder, checkpoint folder) of a curriculum."""
     return AGENTS / curriculum, TRAINING_REPORT / curriculum, CHECKPOINTS / curriculum
+
+
+BUILDING, REPLACED = ".building", ".replaced"  # suffixes of the temporary siblings of an output
+
+
+def building_path(final: Path) -> Path:
+    """Where an output ``final`` is built before :func:`replacing` swaps it in."""
+    final = Path(final)
+    return final.with_name(f".{final.name}{BUILDING}")
+
+
+@contextmanager
+def replacing(*finals: Path) -> Iterator[tuple[Path, ...]]:
+    """Build each of the outputs ``finals`` (folders, or files with a suffix) anew where the block
+    writes them, the temporary siblings it is given (:func:`building_path`, new and empty), and
+    swap them in only when the block ends without an error. A stage that fails or is stopped half
+    way leaves its previous outputs as they were (a temporary sibling left by a kill is removed by
+    the next run). Folders are created empty; files are not created."""
+    temporaries = tuple(building_path(final) for final in finals)
+    for final, temporary in zip(finals, temporaries, strict=True):
+        _remove(temporary)
+        if Path(final).suffix:  # a file
+            temporary.parent.mkdir(parents=True, exist_ok=True)
+        else:
+            temporary.mkdir(parents=True)
+    try:
+        yield temporaries
+    except BaseException:
+        for temporary in temporaries:
+            _remove(temporary)
+        raise
+    swap_in(finals, temporaries)
+
+
+def swap_in(finals, temporaries) -> None:
+    """Replace each of ``finals`` by its built ``temporaries`` (renames, so each swap is whole)."""
+    for final, temporary in zip(finals, temporaries, strict=True):
+        final = Path(final)
+        replaced = final.with_name(f".{final.name}{REPLACED}")
+        _remove(replaced)
+        if final.exists():
+            final.rename(replaced)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        Path(temporary).rename(final)
+        _remove(replaced)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()

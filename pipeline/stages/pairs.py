@@ -94,7 +94,8 @@ def main() -> None:
     params = load_params()
     frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect")
     table = build_pairs(frames, params.pairs, params.seed)
-    write_table(table, outputs.PAIRS_FILE, PAIRS_SCHEMA)
+    with outputs.replacing(outputs.PAIRS) as (pairs,):
+        write_table(table, pairs / outputs.PAIRS_FILE.name, PAIRS_SCHEMA)
     print(f"pairs: {table.num_rows} pairs ({len(params.pairs.languages)} languages) in {outputs.PAIRS_FILE}")
 
 

@@ -11,7 +11,6 @@ the agent is deterministic) with the instruction in its own scripts.
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
@@ -256,10 +255,13 @@ def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[
 
 def main() -> None:
     params = load_params()
-    figures = outputs.FIGURES
-    if figures.exists():
-        shutil.rmtree(figures)
-    figures.mkdir(parents=True)
+    with outputs.replacing(outputs.REPORT, outputs.FIGURES) as (page_file, figures):
+        count = write_report(params, page_file, figures)
+    print(f"report: wrote {outputs.REPORT} and {count} figures")
+
+
+def write_report(params, page_file, figures) -> int:
+    """The results page as ``page_file`` and its pictures in folder ``figures``; how many pictures."""
     embeddings = read_json(outputs.EMBEDDINGS_REPORT / "metrics.json", "embedding_report")
 
     headline = [
@@ -361,8 +363,8 @@ def main() -> None:
             "",
         ]
     )
-    outputs.REPORT.write_text(page, encoding="utf-8")
-    print(f"report: wrote {outputs.REPORT} and {len(list(figures.iterdir()))} figures")
+    page_file.write_text(page, encoding="utf-8")
+    return len(list(figures.iterdir()))
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ training is one process on one thread whatever the others do, so its result is t
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import multiprocessing
@@ -33,16 +34,21 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict
+from multiprocessing.managers import SyncManager
 from pathlib import Path
 from queue import Empty
 
+import psutil
 import torch
 from dvclive import Live
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm import tqdm
 
 from pipeline.agents import (
+    DIGESTS,
     MODEL_FILE,
     RECORD_FILE,
     Checkpoint,
@@ -51,6 +57,7 @@ from pipeline.agents import (
     checkpoint_folders,
     clone_pilot,
     discount,
+    folder_digests,
     make_model,
     make_training_env,
     pilot_cloning,
@@ -59,9 +66,11 @@ from pipeline.agents import (
 )
 from pipeline.errors import PipelineError
 from pipeline.evaluation import route_generator
-from pipeline.guidance import Guidance
+from pipeline.guidance import SENSORS, Guidance
+from pipeline.integrity import check_keyed_digests, file_md5
 from pipeline.machine import machine_description, use_torch_threads
 from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
+from pipeline.processes import die_with_parent
 from pipeline.shaping import Shaping
 from pipeline.stages import outputs, run_stage
 
@@ -125,12 +134,38 @@ def curriculum_generator(params: Params, curriculum: str):
     return route_generator(params.generated[curriculum], (params.evaluate.holdout.paths, params.evaluate.holdout.seed))
 
 
-def check_settings(params: Params, curricula: list[str]) -> None:
+def replay_buffer_bytes(params: Params, curriculum: str) -> int:
+    """The memory the replay buffer of ``curriculum``'s training takes when full (0 for on-policy
+    algorithms): SB3's buffer keeps, per transition, the observation and the next one (float32,
+    sensors and two embeddings), the action, the reward, and the done and time-out flags."""
+    settings = params.algos[params.algo].for_curriculum(curriculum)
+    if params.algo == "ppo":
+        return 0
+    observation = SENSORS + 2 * params.encoders.embedding_dim
+    per_transition = 4 * (2 * observation + 2 + 3)
+    return int(settings.hyperparameters.get("buffer_size", 1_000_000)) * per_transition
+
+
+def check_settings(params: Params, curricula: list[str], jobs: int) -> None:
     """Refuse the settings that can be refused, for every curriculum, before any work and before
-    anything is deleted (what ``train`` builds from them)."""
+    anything is deleted (what ``train`` builds from them), :func:`check_memory` first."""
+    check_memory(params, curricula, jobs)
     training_inputs(params)
     for curriculum in curricula:
         curriculum_generator(params, curriculum)
+
+
+def check_memory(params: Params, curricula: list[str], jobs: int) -> None:
+    """Refuse replay buffers, of the ``jobs`` trainings that run at once, that the machine's free
+    memory cannot hold (before one is allocated: NumPy would fail part way, or the machine swap)."""
+    needed = sorted((replay_buffer_bytes(params, c) for c in curricula), reverse=True)[:jobs]
+    available = psutil.virtual_memory().available
+    if sum(needed) > available:
+        raise ParamsError(
+            f"{PARAMS_FILE}: '{params.algo}.hyperparameters.buffer_size' needs {sum(needed) / 2**30:.1f} GiB for the "
+            f"replay buffers of {len(needed)} training(s) at once, more than the {available / 2**30:.1f} GiB free; "
+            f"lower it, or train one curriculum at a time ({JOBS_VARIABLE}=1)"
+        )
 
 
 def keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> None:
@@ -143,7 +178,8 @@ def keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> Non
     partial.mkdir(parents=True)
     for name, folder in folders.items():
         shutil.copytree(folder, partial / name)
-    (partial / Checkpoint.RECORD).write_text(json.dumps(run, indent=2) + "\n")
+    record = {**run, DIGESTS: folder_digests(partial)}
+    (partial / Checkpoint.RECORD).write_text(json.dumps(record, indent=2) + "\n")
     shutil.rmtree(checkpoints / FINISHED, ignore_errors=True)
     partial.rename(checkpoints / FINISHED)
     for stale in checkpoint_folders(checkpoints):
@@ -155,9 +191,12 @@ def restore_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> 
     there are none."""
     finished = checkpoints / FINISHED
     try:
-        if json.loads((finished / Checkpoint.RECORD).read_text()) != run:
+        record = json.loads((finished / Checkpoint.RECORD).read_text())
+        if {k: v for k, v in record.items() if k != DIGESTS} != run:
             return False  # another run's
-    except (OSError, ValueError):
+        check_keyed_digests(finished, record.get(DIGESTS))
+    except (OSError, ValueError) as error:  # IntegrityError among them: trained again, not restored
+        print(f"train_agent: not restoring {finished}: {error}", file=sys.stderr)
         return False
     for name, folder in folders.items():
         shutil.rmtree(folder, ignore_errors=True)
@@ -165,11 +204,32 @@ def restore_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> 
     return True
 
 
-def _may_start_processes() -> None:
-    """A pool process's initializer: a Pool's processes are daemons, which may not start processes,
-    and a training with ``workers`` > 1 starts its env workers (``pipeline.workers``). Those end with
-    the training: they stop when their pipe to it closes."""
+def _start_pool_process(stage_pid: int) -> None:
+    """A pool process's initializer: it dies with the stage's process, however that ends
+    (``pipeline.processes``); and it may start processes: a Pool's processes are daemons, which may
+    not, and a training with ``workers`` > 1 starts its env workers (``pipeline.workers``), which
+    die with it in turn."""
+    die_with_parent(stage_pid)
     multiprocessing.current_process().daemon = False
+
+
+@contextmanager
+def run_lock(checkpoints: Path) -> Iterator[None]:
+    """Hold the lock of one run's checkpoint folder: two trainings of the same run (the same folder
+    under ``$GUIDED_LANDER_CHECKPOINTS``) take turns, the second restoring what the first finished.
+    The lock file sits beside the folder, which is removed when a stage ends."""
+    lock = checkpoints.with_name(f"{checkpoints.name}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as file:
+        try:
+            fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"train_agent: waiting for another training of the same run ({lock})", file=sys.stderr)
+            fcntl.flock(file, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(file, fcntl.LOCK_UN)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -180,11 +240,20 @@ def main(argv: list[str] | None = None) -> None:
             f"usage: train_agent [<curriculum>]; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}"
         )
     curricula = list(argv or params.curricula)
-    check_settings(params, curricula)
     jobs = training_jobs(len(curricula))
+    check_settings(params, curricula, jobs)
     finished = [train(curriculum) for curriculum in curricula] if jobs == 1 else _train_at_once(params, curricula, jobs)
-    for checkpoints in finished:  # every curriculum is done: the copies of their outputs may go
-        shutil.rmtree(checkpoints, ignore_errors=True)
+    # Every curriculum is done: its outputs are swapped in, and the copies of them may go.
+    for curriculum in curricula:
+        outputs.swap_in(outputs.agent_dirs(curriculum)[:2], building_dirs(curriculum))
+    for checkpoints in finished:
+        with run_lock(checkpoints):
+            shutil.rmtree(checkpoints, ignore_errors=True)
+
+
+def building_dirs(curriculum: str) -> tuple[Path, Path]:
+    """Where a curriculum's model and training report folders are built until the stage ends."""
+    return tuple(outputs.building_path(folder) for folder in outputs.agent_dirs(curriculum)[:2])
 
 
 def _train_at_once(params: Params, curricula: list[str], jobs: int) -> list[Path]:
@@ -192,8 +261,12 @@ def _train_at_once(params: Params, curricula: list[str], jobs: int) -> list[Path
     bar each; their checkpoint folders."""
     settings = params.algos[params.algo]
     context = multiprocessing.get_context("spawn")  # fresh interpreters: one torch and JAX thread each
-    # Leaving the block ends the pool's processes; they may start processes of their own (env workers).
-    with context.Manager() as manager, context.Pool(jobs, initializer=_may_start_processes) as pool:
+    # Leaving the block ends the pool's processes, and a stage killed before it ends them all the same:
+    # each dies with the stage's process (``_start_pool_process``).
+    manager = SyncManager(ctx=context)
+    manager.start(die_with_parent, (os.getpid(),))
+    pool = context.Pool(jobs, initializer=_start_pool_process, initargs=(os.getpid(),))
+    with manager, pool:
         queue = manager.Queue()
         runs = {curriculum: pool.apply_async(train, (curriculum, queue)) for curriculum in curricula}
         bars = {
@@ -230,7 +303,8 @@ def train(curriculum: str, progress=None) -> Path:
     warmup, cloning, guidance = training_inputs(params)
     generator = curriculum_generator(params, curriculum)
 
-    out, report, checkpoints = outputs.agent_dirs(curriculum)
+    _, _, checkpoints = outputs.agent_dirs(curriculum)
+    out, report = building_dirs(curriculum)  # swapped in when every curriculum is done (main)
     for folder in (out, report):
         if folder.exists():
             shutil.rmtree(folder)
@@ -272,83 +346,85 @@ def train(curriculum: str, progress=None) -> Path:
         "encoder_checksum": guidance.checksum,
     }
     checkpoints = checkpoint_folder(checkpoints, curriculum, run)
-    kept = {"model": out, "report": report}  # what a finished training leaves a copy of
-    if restore_finished(checkpoints, run, kept):
-        print(f"train_agent: {curriculum} had finished in a run of the stage that was stopped: its outputs restored")
-        if progress:
-            progress.put((curriculum, steps))
-        return checkpoints
-    env = make_training_env(
-        languages,
-        settings.n_envs,
-        guidance,
-        params.seed,
-        shaping,
-        generator,
-        training.part_way,
-        away_start,
-        settings.workers,
-    )
-    resumed = resume(checkpoints, run, params.algo, settings.backend, env, warmup)
-    if resumed is not None:
-        print(f"train_agent: resuming {curriculum} from a checkpoint at {resumed.step} steps")
-        model = resumed.model
-    else:
-        Checkpoint(checkpoints, training.checkpoint_every, run).clear()  # another run's, if any
-        model = make_model(params.algo, settings, env, params.seed, warmup)
-        if cloning:
-            cloned = clone_pilot(model, cloning, gamma)
-            print(f"train_agent: cloned the scripted pilot into {params.algo} ({cloning.steps} steps): {cloned}")
-
-    started = time.perf_counter()
-    done_before = model.num_timesteps
-    live_options = {"dvcyaml": None, "save_dvc_exp": False, "report": None}
-    with (
-        Live(str(report), **live_options) as live,
-        Live(str(report / DIAGNOSTICS), **live_options) as diagnostics_live,
-    ):
-        evaluation = GuidedEvalCallback(languages, guidance, training.eval_every, training.eval_episodes, live)
-        diagnostics = TrainingDiagnostics(diagnostics_live, resumed.diagnostics if resumed is not None else None)
-        diagnostics.attach(model)
+    with run_lock(checkpoints):  # held to the end: another training of this run waits, then restores
+        kept = {"model": out, "report": report}  # what a finished training leaves a copy of
+        if restore_finished(checkpoints, run, kept):
+            print(f"train_agent: {curriculum} had finished in a stopped run of the stage: its outputs restored")
+            if progress:
+                progress.put((curriculum, steps))
+            return checkpoints
+        env = make_training_env(
+            languages,
+            settings.n_envs,
+            guidance,
+            params.seed,
+            shaping,
+            generator,
+            training.part_way,
+            away_start,
+            settings.workers,
+        )
+        resumed = resume(checkpoints, run, params.algo, settings.backend, env, warmup)
         if resumed is not None:
-            evaluation.restore(resumed.history)
-        checkpoint = Checkpoint(
-            checkpoints,
-            training.checkpoint_every,
-            run,
-            history=evaluation.history,
-            random_state=resumed.random_state if resumed is not None else None,
-            diagnostics=diagnostics.rows,
+            print(f"train_agent: resuming {curriculum} from a checkpoint at {resumed.step} steps")
+            model = resumed.model
+        else:
+            Checkpoint(checkpoints, training.checkpoint_every, run).clear()  # another run's, if any
+            model = make_model(params.algo, settings, env, params.seed, warmup)
+            if cloning:
+                cloned = clone_pilot(model, cloning, gamma)
+                print(f"train_agent: cloned the scripted pilot into {params.algo} ({cloning.steps} steps): {cloned}")
+
+        started = time.perf_counter()
+        done_before = model.num_timesteps
+        live_options = {"dvcyaml": None, "save_dvc_exp": False, "report": None}
+        with (
+            Live(str(report), **live_options) as live,
+            Live(str(report / DIAGNOSTICS), **live_options) as diagnostics_live,
+        ):
+            evaluation = GuidedEvalCallback(languages, guidance, training.eval_every, training.eval_episodes, live)
+            diagnostics = TrainingDiagnostics(diagnostics_live, resumed.diagnostics if resumed is not None else None)
+            diagnostics.attach(model)
+            if resumed is not None:
+                evaluation.restore(resumed.history)
+            checkpoint = Checkpoint(
+                checkpoints,
+                training.checkpoint_every,
+                run,
+                history=evaluation.history,
+                random_state=resumed.random_state if resumed is not None else None,
+                diagnostics=diagnostics.rows,
+            )
+            callbacks = [evaluation, checkpoint] + ([ProgressReport(progress, curriculum)] if progress else [])
+            model.learn(
+                total_timesteps=max(steps - done_before, 0),
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=False,
+                progress_bar=progress is None,
+            )
+            model.dump_logs()  # SB3's diagnostics at the final step: every training has some
+            final = evaluation.evaluate()  # the saved model's; logged last, so dvclive's summary
+        wall = time.perf_counter() - started
+        env.close()  # its worker processes, if any
+        model.save(out / MODEL_FILE)
+        record = dict(run)
+        record.update(
+            {
+                "curriculum": curriculum,
+                "model_md5": file_md5(out / MODEL_FILE),  # checked before the model is unpickled
+                "steps": int(model.num_timesteps),
+                "resumed_from_step": int(done_before),
+                "wall_time_s": round(wall, 1),
+                "env_steps_per_s": round((model.num_timesteps - done_before) / wall, 1) if wall else None,
+                "machine": machine_description(),
+                "torch_threads": torch.get_num_threads(),
+                "final_evaluation": final,
+            }
         )
-        callbacks = [evaluation, checkpoint] + ([ProgressReport(progress, curriculum)] if progress else [])
-        model.learn(
-            total_timesteps=max(steps - done_before, 0),
-            callback=CallbackList(callbacks),
-            reset_num_timesteps=False,
-            progress_bar=progress is None,
-        )
-        model.dump_logs()  # SB3's diagnostics at the final step: every training has some
-        final = evaluation.evaluate()  # the saved model's; logged last, so dvclive's summary
-    wall = time.perf_counter() - started
-    env.close()  # its worker processes, if any
-    model.save(out / MODEL_FILE)
-    record = dict(run)
-    record.update(
-        {
-            "curriculum": curriculum,
-            "steps": int(model.num_timesteps),
-            "resumed_from_step": int(done_before),
-            "wall_time_s": round(wall, 1),
-            "env_steps_per_s": round((model.num_timesteps - done_before) / wall, 1) if wall else None,
-            "machine": machine_description(),
-            "torch_threads": torch.get_num_threads(),
-            "final_evaluation": final,
-        }
-    )
-    (out / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
-    keep_finished(checkpoints, run, kept)
-    print(f"train_agent: {params.algo} on {curriculum}, {model.num_timesteps} steps in {wall:.0f} s: {final}")
-    return checkpoints
+        (out / RECORD_FILE).write_text(json.dumps(record, indent=2) + "\n")
+        keep_finished(checkpoints, run, kept)
+        print(f"train_agent: {params.algo} on {curriculum}, {model.num_timesteps} steps in {wall:.0f} s: {final}")
+        return checkpoints
 
 
 if __name__ == "__main__":

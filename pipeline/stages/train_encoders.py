@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import json
-import shutil
 import time
 from dataclasses import dataclass
 
@@ -129,16 +128,14 @@ def main() -> None:
     frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
     pairs = check_pairs(read_table(outputs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas(), frames)
     data = pair_data(pairs, frames, load_frames(frames, outputs.RAW), encoder_config(params.encoders))
-    for out in (outputs.ENCODERS, outputs.ENCODERS_REPORT):
-        if out.exists():
-            shutil.rmtree(out)
-    with Live(str(outputs.ENCODERS_REPORT), dvcyaml=None, save_dvc_exp=False, report=None) as live:
-        model, summary = train(data, params.encoders, params.seed, live)
-        live.summary.update(
-            {"best_epoch": summary["best_epoch"], "best_validation_loss": summary["best_validation_loss"]}
-        )
-    model.save(outputs.ENCODERS)
-    (outputs.ENCODERS_REPORT / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    with outputs.replacing(outputs.ENCODERS, outputs.ENCODERS_REPORT) as (encoders, report):
+        with Live(str(report), dvcyaml=None, save_dvc_exp=False, report=None) as live:
+            model, summary = train(data, params.encoders, params.seed, live)
+            live.summary.update(
+                {"best_epoch": summary["best_epoch"], "best_validation_loss": summary["best_validation_loss"]}
+            )
+        model.save(encoders)
+        (report / "training.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     print(
         f"train_encoders: best epoch {summary['best_epoch']} of {summary['epochs_run']}, "
         f"validation loss {summary['best_validation_loss']:.4f}, {summary['wall_time_s']} s -> {outputs.ENCODERS}"

@@ -1,0 +1,40 @@
+"""Processes that end with the process that started them.
+
+A stage that starts processes (``train_agent``'s trainings, their env workers, ``evaluate``'s
+flights) must not leave them running when it is stopped: a killed parent cannot clean up after
+itself, so each child asks the kernel to kill it when its parent dies (Linux's
+``PR_SET_PDEATHSIG``), and checks that the parent it was started by is still there, in case it died
+before the request was made. On systems without it (macOS, Windows) the children end as before:
+when their pipes to the parent close.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Have this process killed (SIGKILL) as soon as its parent dies; exit now if the parent, pid
+    ``parent_pid`` when given, is gone already. Call it first thing in a child process."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os._exit(1)  # the parent died before the request: nobody waits for this process
+
+
+def stop_on_termination() -> None:
+    """Turn SIGTERM (``kill``, ``dvc`` stopping a stage) into ``SystemExit`` in this process, as Ctrl-C
+    is a ``KeyboardInterrupt``: the ``with`` blocks and ``finally`` clauses then run, stopping the
+    processes it started, where the default action would end it at once."""
+
+    def terminate(signum, frame):
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGTERM, terminate)

@@ -1,0 +1,385 @@
+"""Faults a user or a machine brings: stopped stages, damaged or replaced files, shared checkpoint
+folders, absurd params and arguments. Each is met before any work, or leaves what was there whole."""
+
+import hashlib
+import json
+import os
+import pickle
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+import yaml
+from conftest import ROOT, tiny_document
+from PIL import Image
+from test_agents import quick, train_with_checkpoints
+from test_shipped import tiny_agent
+
+from pipeline.agents import (
+    MODEL_FILE,
+    RECORD_FILE,
+    Checkpoint,
+    checkpoint_folders,
+    load_agent,
+    make_training_env,
+    resume,
+)
+from pipeline.cli import main as cli
+from pipeline.errors import PipelineError
+from pipeline.flight import write_gif
+from pipeline.guidance import Guidance
+from pipeline.integrity import IntegrityError, check_keyed_digests
+from pipeline.lexicon import InstructionError, parse_instruction
+from pipeline.params import MAX_STEPS, ParamsError, parse_params
+from pipeline.shipped import SHIPPED
+from pipeline.stages import outputs
+from pipeline.stages.train_agent import CHECKPOINTS_VARIABLE, check_memory
+
+PYTHON = sys.executable
+
+
+@pytest.fixture(scope="module")
+def params(default_params_document):
+    return parse_params(default_params_document)
+
+
+def stage_env(**extra: str) -> dict:
+    return {**os.environ, "PATH": f"{Path(PYTHON).parent}{os.pathsep}{os.environ['PATH']}", **extra}
+
+
+def project(folder: Path, document: dict, encoder_dir: Path) -> Path:
+    """A project folder with ``document`` as params.yaml and the untrained encoders in models/encoders."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "params.yaml").write_text(yaml.safe_dump(document, allow_unicode=True), encoding="utf-8")
+    shutil.copytree(encoder_dir, folder / outputs.ENCODERS)
+    return folder
+
+
+def snapshot(folder: Path) -> dict[str, str]:
+    return {
+        f.relative_to(folder).as_posix(): hashlib.md5(f.read_bytes()).hexdigest()
+        for f in sorted(folder.rglob("*"))
+        if f.is_file()
+    }
+
+
+# --- 1. A stopped stage stops all of its processes and writes nothing afterwards -------------------
+
+
+@pytest.mark.parametrize("stop", [signal.SIGKILL, signal.SIGTERM])
+def test_a_stopped_training_stage_leaves_no_process_behind_and_writes_nothing_after(
+    stop, default_params_document, encoder_dir, tmp_path
+):
+    document = tiny_document(default_params_document)
+    algo = document["algo"]
+    document[algo]["steps"] = {name: 10**8 for name in document["curricula"]}  # would never end
+    folder = project(tmp_path / "project", document, encoder_dir)
+    stage = subprocess.Popen(
+        [PYTHON, "-m", "pipeline.stages.train_agent"],
+        cwd=folder,
+        env=stage_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    process = psutil.Process(stage.pid)
+    deadline = time.monotonic() + 240
+    # Until every curriculum's training has taken checkpoints: all of its processes are at work.
+    while time.monotonic() < deadline and len(list((folder / outputs.CHECKPOINTS).glob("*/step-*"))) < 3:
+        assert stage.poll() is None, stage.stderr.read()
+        time.sleep(0.5)
+    descendants = process.children(recursive=True)
+    assert len(descendants) >= 4  # a manager and a training per curriculum
+    stage.send_signal(stop)
+    stage.wait(timeout=60)
+    gone, alive = psutil.wait_procs(descendants, timeout=30)
+    assert alive == [], [p.cmdline() for p in alive]
+    before = snapshot(folder)
+    time.sleep(3)
+    assert snapshot(folder) == before
+    assert not any((folder / outputs.AGENTS / name).exists() for name in document["curricula"])
+
+
+# --- 2. An agent is checked against its recorded md5 before it is unpickled --------------------------
+
+
+def test_a_replaced_shipped_model_is_refused_before_loading(tmp_path, monkeypatch, capsys):
+    shutil.copytree(ROOT / SHIPPED, tmp_path / SHIPPED)
+    shutil.copy(ROOT / "params.yaml", tmp_path / "params.yaml")
+    shutil.copy(ROOT / "dvc.yaml", tmp_path / "dvc.yaml")
+    model = tmp_path / SHIPPED / "generated" / MODEL_FILE
+    model.write_bytes(model.read_bytes() + b"\0")  # still a zip SB3 reads; another md5
+    monkeypatch.chdir(tmp_path)
+    assert cli(["fly", "top center, middle center, bottom center"]) == 2
+    error = capsys.readouterr().err
+    assert "model.zip is damaged or was replaced" in error and len(error.strip().splitlines()) == 1
+
+
+def test_a_trained_agent_is_checked_before_loading_and_damaged_files_are_one_line_errors(
+    params, guidance, encoder_dir, tmp_path
+):
+    folder = tmp_path / "agent"
+    tiny_agent("sac", "sb3", params, guidance, folder)
+    load_agent(folder, encoder_dir)  # as recorded: loads
+    (folder / MODEL_FILE).write_bytes((folder / MODEL_FILE).read_bytes()[:500])  # truncated
+    with pytest.raises(IntegrityError, match=f"{MODEL_FILE} is damaged or was replaced.*train_agent"):
+        load_agent(folder, encoder_dir)
+    (folder / RECORD_FILE).write_text('{"algo": "sac", "encod')  # truncated
+    with pytest.raises(PipelineError, match=f"{RECORD_FILE} is damaged.*train_agent"):
+        load_agent(folder, encoder_dir)
+
+
+def test_damaged_encoder_weights_are_a_one_line_error_naming_the_stage(encoder_dir, tmp_path):
+    damaged = tmp_path / "encoders"
+    shutil.copytree(encoder_dir, damaged)
+    (damaged / "weights.pt").write_bytes((damaged / "weights.pt").read_bytes()[:300])
+    with pytest.raises(PipelineError, match="weights.pt is damaged.*train_encoders"):
+        Guidance(damaged)
+
+
+def test_a_stage_given_damaged_inputs_ends_on_one_line(default_params_document, encoder_dir, tmp_path):
+    folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
+    weights = folder / outputs.ENCODERS / "weights.pt"
+    weights.write_bytes(weights.read_bytes()[:300])
+    result = subprocess.run(
+        [PYTHON, "-m", "pipeline.stages.train_agent", "telugu"],
+        cwd=folder,
+        env=stage_env(),
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 2
+    assert result.stderr.startswith("train_agent: error:") and len(result.stderr.strip().splitlines()) == 1
+    assert "weights.pt" in result.stderr and "train_encoders" in result.stderr
+
+
+def test_evaluate_given_a_damaged_model_fails_on_one_line_and_keeps_its_previous_outputs(
+    default_params_document, params, guidance, encoder_dir, tmp_path
+):
+    folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
+    agent = folder / outputs.AGENTS / "telugu"
+    tiny_agent("sac", "sbx", params, guidance, agent)
+    (agent / MODEL_FILE).write_bytes((agent / MODEL_FILE).read_bytes()[:1000])
+    previous = folder / outputs.EVAL_REPORT / "telugu" / "metrics.json"
+    previous.parent.mkdir(parents=True)
+    previous.write_text('{"seen": {}}')
+    result = subprocess.run(
+        [PYTHON, "-m", "pipeline.stages.evaluate", "telugu"],
+        cwd=folder,
+        env=stage_env(),
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert result.stderr.startswith("evaluate: error:") and "model.zip is damaged or was replaced" in result.stderr
+    assert snapshot(previous.parent) == {"metrics.json": hashlib.md5(b'{"seen": {}}').hexdigest()}
+
+
+def test_a_checkpoint_whose_files_were_replaced_is_not_unpickled(params, guidance, tmp_path, capsys):
+    settings = quick(params.algos["sac"])
+    train_with_checkpoints("sac", settings, guidance, tmp_path, 220, stop_at=210)
+    newest, older = checkpoint_folders(tmp_path)
+    marker = tmp_path / "unpickled"
+
+    class Payload:  # what a crafted state.pkl would run when unpickled
+        def __reduce__(self):
+            return (Path.touch, (marker,))
+
+    (newest / Checkpoint.STATE).write_bytes(pickle.dumps(Payload()))
+    record = json.loads((newest / Checkpoint.RECORD).read_text())
+    plain = hashlib.sha256((newest / Checkpoint.STATE).read_bytes()).hexdigest()  # anyone can compute it
+    record["digests"][Checkpoint.STATE] = plain
+    (newest / Checkpoint.RECORD).write_text(json.dumps(record))
+    with pytest.raises(IntegrityError):
+        check_keyed_digests(newest, record["digests"])
+    run = {"algo": "sac", "settings": {"backend": settings.backend}, "encoder_checksum": guidance.checksum}
+    resumed = resume(tmp_path, run, "sac", settings.backend, make_training_env(["te"], settings.n_envs, guidance, 0))
+    assert not marker.exists()
+    assert resumed is not None and f"step-{resumed.step:012d}" == older.name
+    assert "does not match its recorded digest" in capsys.readouterr().err
+
+
+# --- 3. Two runs of one run hash share a checkpoint folder safely ----------------------------------
+
+
+def test_two_trainings_of_the_same_run_share_a_checkpoint_folder(default_params_document, encoder_dir, tmp_path):
+    document = tiny_document(default_params_document)
+    shared = tmp_path / "checkpoints"
+    folders = [project(tmp_path / name, document, encoder_dir) for name in ("one", "two")]
+    runs = [
+        subprocess.Popen(
+            [PYTHON, "-m", "pipeline.stages.train_agent", "telugu"],
+            cwd=folder,
+            env=stage_env(**{CHECKPOINTS_VARIABLE: str(shared)}),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for folder in folders
+    ]
+    errors = [run.communicate(timeout=600)[1] for run in runs]
+    assert [run.returncode for run in runs] == [0, 0], errors
+    one, two = (folder / outputs.AGENTS / "telugu" / MODEL_FILE for folder in folders)
+    assert one.read_bytes() == two.read_bytes()
+    assert any("waiting for another training of the same run" in e for e in errors)
+
+
+# --- 4. A stage that fails half way leaves its previous outputs as they were -----------------------
+
+
+def test_a_stage_that_fails_half_way_leaves_its_previous_outputs(tmp_path):
+    final = tmp_path / "out"
+    final.mkdir()
+    (final / "old.txt").write_text("previous run")
+    with pytest.raises(PermissionError), outputs.replacing(final) as (building,):
+        (building / "new.txt").write_text("half")
+        raise PermissionError("disk said no")
+    assert snapshot(final) == {"old.txt": hashlib.md5(b"previous run").hexdigest()}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    with outputs.replacing(final, tmp_path / "page.md") as (building, page):
+        (building / "new.txt").write_text("whole")
+        page.write_text("a page")
+    assert sorted(p.name for p in final.iterdir()) == ["new.txt"] and (tmp_path / "page.md").read_text() == "a page"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "page.md"]
+
+
+def test_the_collect_stage_failing_half_way_keeps_the_previous_frames(default_params_document, tmp_path, monkeypatch):
+    import pipeline.stages.collect as collect_stage
+
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(tiny_document(default_params_document), allow_unicode=True))
+    monkeypatch.chdir(tmp_path)
+    collect_stage.main()
+    before = snapshot(tmp_path / outputs.RAW)
+    encode, encoded = collect_stage.cv2.imencode, []
+
+    def encode_until_the_disk_is_full(extension, image):
+        encoded.append(extension)
+        if len(encoded) > 20:
+            raise OSError("No space left on device")
+        return encode(extension, image)
+
+    monkeypatch.setattr(collect_stage.cv2, "imencode", encode_until_the_disk_is_full)
+    with pytest.raises(OSError, match="No space"):
+        collect_stage.main()
+    assert snapshot(tmp_path / outputs.RAW) == before
+    assert [p.name for p in (tmp_path / "data").iterdir()] == ["raw"]
+
+
+# --- 6. Params: unknown sections, upper bounds, memory ---------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            lambda d: d.update(trainng=d["training"]),
+            r"unknown section\(s\) \['trainng'\]; valid sections: seed, collect",
+        ),
+        (lambda d: d["collect"].update(episodes=10**12), r"'collect.episodes' must be an integer in \[1, 1000000\]"),
+        (lambda d: d["sac"]["hyperparameters"].update(buffer_size=10**12), r"'sac.hyperparameters.buffer_size'"),
+        (
+            lambda d: d["sac"]["steps"].update(telugu=10**15),
+            rf"'sac.steps.telugu' must be an integer in \[1, {MAX_STEPS}\]",
+        ),
+    ],
+)
+def test_absurd_params_are_refused_naming_the_key(change, message, default_params_document):
+    document = json.loads(json.dumps(default_params_document))
+    change(document)
+    with pytest.raises(ParamsError, match=message):
+        parse_params(document)
+
+
+def test_the_paper_scale_run_passes_the_bounds(default_params_document):
+    document = json.loads(json.dumps(default_params_document))
+    document["sac"]["steps"] = {name: 50_000_000 for name in document["curricula"]}
+    assert parse_params(document).algos["sac"].steps["telugu"] == 50_000_000
+
+
+def test_a_replay_buffer_the_memory_cannot_hold_is_refused_before_training(default_params_document):
+    document = json.loads(json.dumps(default_params_document))
+    free = psutil.virtual_memory().available
+    document["sac"]["hyperparameters"]["buffer_size"] = int(free // 100)  # 244 bytes a transition
+    params = parse_params(document)
+    with pytest.raises(ParamsError, match=r"buffer_size' needs .* GiB .* free"):
+        check_memory(params, list(params.curricula), jobs=1)
+    check_memory(parse_params(default_params_document), list(params.curricula), jobs=3)  # the defaults fit
+
+
+# --- 7. fly: arguments checked before loading, GIFs whole, one route rule, short errors ------------
+
+
+@pytest.mark.parametrize("gif", ["folder", "flight.txt", "flight"])
+def test_fly_refuses_a_gif_path_it_cannot_write_before_flying(gif, tmp_path, monkeypatch, capsys):
+    (tmp_path / "folder").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert cli(["fly", "top center, middle center, bottom center", "--gif", gif]) == 2
+    error = capsys.readouterr().err
+    assert "cannot write the GIF" in error and "using" not in error
+
+
+def test_fly_refuses_a_negative_seed_as_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        cli(["fly", "top center, middle center, bottom center", "--seed", "-1"])
+    assert exit_.value.code == 2 and "must be an integer in [0, 4294967295]" in capsys.readouterr().err
+
+
+def test_gifs_written_at_once_to_one_file_leave_one_whole_gif(tmp_path):
+    target = tmp_path / "flight.gif"
+    pictures = {
+        colour: [Image.new("RGB", (300, 200), colour) for _ in range(count)]
+        for colour, count in (("red", 40), ("blue", 3))
+    }
+    alone = {}
+    for colour, images in pictures.items():
+        write_gif(images, tmp_path / f"{colour}.gif")
+        alone[colour] = (tmp_path / f"{colour}.gif").read_bytes()
+    writers = [
+        threading.Thread(target=write_gif, args=(images, target)) for images in pictures.values() for _ in range(3)
+    ]
+    for writer in writers:
+        writer.start()
+    for writer in writers:
+        writer.join()
+    assert target.read_bytes() in alone.values()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["blue.gif", "flight.gif", "red.gif"]
+
+
+@pytest.mark.parametrize(
+    ("instruction", "rule"),
+    [
+        ("top center, bottom center", "a path has 3 to 8 waypoints"),
+        ("top center, bottom left, bottom center", "each waypoint must be a neighbouring region"),
+        ("top center, " + "middle center, top center, " * 4 + "bottom center", "a path has 3 to 8 waypoints"),
+    ],
+)
+def test_one_route_rule_for_every_instruction_naming_the_rule(instruction, rule):
+    with pytest.raises(InstructionError, match=rule):
+        parse_instruction(instruction)
+
+
+def test_errors_quote_at_most_80_characters_of_the_input():
+    with pytest.raises(InstructionError) as error:
+        parse_instruction("top center, " + "x" * 1_000_000)
+    assert len(str(error.value)) < 300 and "1,000,012 characters" in str(error.value)
+    with pytest.raises(InstructionError) as error:
+        parse_instruction("top center, " + "y" * 500 + ", bottom center")
+    assert len(str(error.value)) < 300
+
+
+@pytest.mark.parametrize("waypoint", ["😀", "12345", "🚀🚀"])
+def test_nothing_close_gets_no_closest_phrase(waypoint):
+    with pytest.raises(InstructionError, match="no phrase of the lexicon is close") as error:
+        parse_instruction(f"top center, {waypoint}, bottom center")
+    assert "closest" not in str(error.value)
+
+
+def test_a_typo_still_gets_the_closest_phrases():
+    with pytest.raises(InstructionError, match="closest valid phrases: 'middle center'"):
+        parse_instruction("top center, midle center, bottom center")

@@ -23,6 +23,7 @@ stages:
       - pipeline/data/lexicon.json
       - pipeline/data/suites.json
       - pipeline/episodes.py
+      - pipeline/algorithms.py
     params:
       - seed
       - collect.episodes
@@ -51,6 +52,7 @@ stages:
       - pipeline/__init__.py
       - pipeline/suites.py
       - data/raw/frames.parquet
+      - pipeline/algorithms.py
     params:
       - seed
       - pairs.languages
@@ -77,6 +79,7 @@ stages:
       - pipeline/suites.py
       - data/raw
       - data/pairs
+      - pipeline/algorithms.py
     params:
       - seed
       - pairs.languages
@@ -105,6 +108,7 @@ stages:
       - pipeline/suites.py
       - data/raw
       - data/pairs
+      - pipeline/algorithms.py
     params:
       - seed
       - encoders.embedding_dim
@@ -142,6 +146,7 @@ stages:
       - data/raw
       - data/pairs
       - models/encoders
+      - pipeline/algorithms.py
     params:
       - seed
       - pairs.languages
@@ -163,7 +168,6 @@ stages:
       - pipeline/shipped.py
       - pipeline/agents.py
       - pipeline/workers.py
-      - pipeline/evaluation.py
       - pipeline/pilot.py
       - pipeline/shaping.py
       - pipeline/guidance.py
@@ -182,6 +186,12 @@ stages:
       - pipeline/data/suites.json
       - pipeline/__init__.py
       - models/encoders
+      - pipeline/algorithms.py
+      - pipeline/callbacks.py
+      - pipeline/checkpoints.py
+      - pipeline/policies.py
+      - pipeline/training_envs.py
+      - pipeline/warmup.py
     params:
       - seed
       - algo
@@ -237,6 +247,10 @@ stages:
       - pipeline/__init__.py
       - models/encoders
       - models/agents/${item.curriculum}
+      - pipeline/algorithms.py
+      - pipeline/policies.py
+      - pipeline/training_envs.py
+      - pipeline/warmup.py
     params:
       - seed
       - curricula.${item.curriculum}
@@ -287,6 +301,10 @@ stages:
       - data/eval
       - reports/training
       - reports/embeddings/metrics.json
+      - pipeline/algorithms.py
+      - pipeline/policies.py
+      - pipeline/training_envs.py
+      - pipeline/warmup.py
     params:
       - seed
       - algo

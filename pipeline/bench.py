@@ -345,10 +345,11 @@ def bench_agents(
     import torch
     from stable_baselines3.common.env_util import make_vec_env
 
-    from pipeline.agents import make_model, make_training_env
+    from pipeline.agents import make_model
     from pipeline.encoders import EncoderConfig
     from pipeline.guidance import Guidance, GuidedObservation
     from pipeline.machine import use_torch_threads
+    from pipeline.training_envs import make_training_env
 
     use_torch_threads()
     guidance = Guidance(_encoder_dir(encoders))
@@ -540,10 +541,12 @@ def bench_evaluate(
     """
     from pathlib import Path
 
-    from pipeline.agents import load_agent, make_model, make_training_env, monitored_env
-    from pipeline.evaluation import EPISODES_AT_ONCE, AgentPolicy, curriculum_suites, fly_suites
+    from pipeline.agents import load_agent, make_model
+    from pipeline.evaluation import curriculum_suites, fly_suites
     from pipeline.guidance import Guidance
     from pipeline.machine import use_torch_threads
+    from pipeline.policies import EPISODES_AT_ONCE, AgentPolicy
+    from pipeline.training_envs import make_training_env, monitored_env
 
     use_torch_threads()
     params = load_params()

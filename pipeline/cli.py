@@ -134,8 +134,9 @@ def _phrases(args: argparse.Namespace) -> int:
 
 
 def _off_path(args: argparse.Namespace) -> int:
-    from pipeline.evaluation import curriculum_suites, episode_seed
+    from pipeline.evaluation import episode_seed
     from pipeline.params import ParamsError, load_params
+    from pipeline.suites import evaluation_suites
 
     try:
         params = load_params()
@@ -147,12 +148,11 @@ def _off_path(args: argparse.Namespace) -> int:
                 f"unknown curriculum {args.curriculum!r}; curricula (params.yaml): {', '.join(params.curricula)}"
             )
         )
-    settings = params.evaluate
-    suites = curriculum_suites(
-        params.curricula[args.curriculum],
-        settings.suites[args.curriculum],
-        holdout=(settings.holdout.paths, settings.holdout.seed),
-    )
+    course = params.curriculum(args.curriculum)
+    suites = {
+        name: suite.entries
+        for name, suite in evaluation_suites(course.languages, course.suites, params.evaluate).items()
+    }
     if args.suite not in suites:
         return _error(
             ValueError(f"unknown suite {args.suite!r} for {args.curriculum}; its suites: {', '.join(suites)}")
@@ -165,9 +165,9 @@ def _off_path(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from pipeline.agents import make_guided_env
     from pipeline.offpath import BOTTOM_CORNERS, corner_clearance, fly_reward_split, off_path_table, reward_split_table
     from pipeline.regions import LANDED_Y, PAD_Y, REGION_H
+    from pipeline.training_envs import make_guided_env
 
     def policy(observation):
         return model.predict(observation, deterministic=True)[0]

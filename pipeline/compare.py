@@ -18,9 +18,10 @@ import numpy as np
 from scipy.stats import bootstrap
 
 from pipeline.errors import PipelineError
-from pipeline.evaluation import ABLATIONS, ABLATIONS_DIR, AGENT, PILOT, title
+from pipeline.evaluation import ABLATIONS_DIR, AGENT, PILOT, title
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
+from pipeline.policies import ABLATIONS
 from pipeline.suites import SEEN, seen_suite, suite, suite_names
 
 METRICS_PREFIX = "reports/eval/"

@@ -11,7 +11,7 @@ from gymnasium.utils import EzPickle
 from pipeline.lexicon import Instruction, Lexicon, default_lexicon
 from pipeline.regions import LANDED_Y, REGION_H, REGIONS, WORLD_H, WORLD_W, region_center
 from pipeline.render import FrameRenderer
-from pipeline.reward import LanderState, PaperReward
+from pipeline.reward import LanderState, PaperReward, start_problem
 from pipeline.routes import RouteGenerator
 from pipeline.suites import PAPER_LANGUAGES, training_paths
 
@@ -229,12 +229,9 @@ class GuidedLunarLander(LunarLander):
 
     @staticmethod
     def _check_start(path: Instruction, start: int, origin: str | None) -> None:
-        if origin is None and not 0 <= start < len(path) - 1:
-            raise ValueError(f"start {start} is not a waypoint before the last of {path.instruction!r}")
-        if origin is not None and not 0 <= start < len(path):
-            raise ValueError(f"start {start} is not a waypoint of {path.instruction!r}")
-        if origin is not None and origin == path.waypoints[start].region:
-            raise ValueError(f"origin {origin!r} is the region of waypoint {start}, the first target: give another")
+        problem = start_problem(path, start, origin)  # checked before any physics, as PathProgress will
+        if problem is not None:
+            raise ValueError(problem)
 
     def step(self, action):
         observation, _, _, _, _ = super().step(action)

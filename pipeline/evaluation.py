@@ -47,37 +47,31 @@ import pyarrow as pa
 from scipy.stats import binomtest
 from tqdm import tqdm
 
-from pipeline.episodes import BatchPolicy, EpisodeResult, EpisodeRun, run_episodes
-from pipeline.lexicon import Lexicon, default_lexicon
-from pipeline.params import MAX_EPISODES_PER_PATH, GenerateParams
+from pipeline.episodes import BatchPolicy, EpisodeResult, run_episodes
+from pipeline.lexicon import default_lexicon
+from pipeline.params import MAX_EPISODES_PER_PATH, HoldoutParams
+from pipeline.policies import ABLATIONS
 from pipeline.regions import COLUMNS, REGIONS, grid_position
-from pipeline.routes import RouteGenerator, draw_routes
-from pipeline.suites import SEEN, SuitePath, seen_suite, suite, suite_names, suite_title, training_routes
+from pipeline.suites import (
+    HOLDOUT,
+    HOLDOUT_REGIONS,
+    HOLDOUT_TITLE,
+    SEEN,
+    SuitePath,
+    holdout_suite,
+    seen_suite,
+    suite,
+    suite_title,
+)
 
 # Seeds of evaluation episodes: far above those of training (small) and of the training-time
 # evaluations (pipeline.agents.EVAL_SEED_OFFSET + env steps), below 2**32.
 TEST_SEED_OFFSET = 2_000_000_000
 TRAJECTORY_EVERY = 2  # env steps between the recorded trajectory points
 
-HOLDOUT = "holdout"  # the generated suite
-# The scripted pilot cannot fly bottom left and bottom right reliably: the terrain there often
-# rises into the region (on 50 drawn paths through all regions it succeeded 80% of the time,
-# 0-2 of 5 on many paths through them). A path the oracle cannot fly is no fair test, so the
-# holdout paths keep to the other regions (99.6% and 97.2% pilot success on two draws of 50).
-HOLDOUT_REGIONS = tuple(r for r in REGIONS if r not in ("bottom left", "bottom right"))
-
 AGENT, PILOT = "agent", "pilot"
-ABLATIONS = ("text_zeroed", "text_shuffled", "frame_zeroed")
 ABLATIONS_DIR = "ablations"  # where the evaluate stage writes their metrics files
 CONDITIONS = (AGENT, *ABLATIONS, PILOT)
-# text_shuffled shows each target as the region four places on in reading order (a derangement:
-# no region keeps its own text; bottom center, the pad, reads "top right").
-SHUFFLED_REGION = {region: REGIONS[(i + 4) % len(REGIONS)] for i, region in enumerate(REGIONS)}
-# Episodes flown side by side, their frames and observations one batch through the encoders and
-# the agent (2.7x the env steps/s of one at a time here: `bench evaluate`). Batching changes the
-# last float bits of the networks' outputs, and so, over hundreds of steps, some flights: a
-# constant, not a param.
-EPISODES_AT_ONCE = 16
 SLIP_STEPS = 40  # 0.8 s: off-path steps outside the leg's box that a faithful flight may string together
 EPISODES_SCHEMA = pa.schema(
     [
@@ -103,56 +97,19 @@ EPISODES_SCHEMA = pa.schema(
 )
 
 
-def holdout_suite(languages: Sequence[str], count: int, seed: int, lexicon: Lexicon | None = None) -> list[SuitePath]:
-    """``count`` generated paths (``pipeline.routes``: 3 to 8 waypoints, at least half of them flying
-    upward or revisiting a region) through :data:`HOLDOUT_REGIONS`, none a training route or a path
-    of the paper's suites, each waypoint in a language drawn from ``languages``. ``seed`` is the
-    suite's own (``evaluate.holdout.seed``), not the pipeline's: every seed's agents fly the same paths."""
-    lexicon = lexicon or default_lexicon()
-    languages = lexicon.check_languages(languages)
-    excluded = [*training_routes(), *(entry.path.regions for name in suite_names() for entry in suite(name, lexicon))]
-    routes = draw_routes(count, seed, excluded=excluded, regions=HOLDOUT_REGIONS)
-    rng = np.random.default_rng([seed, 1])  # the languages apart from the routes: same routes for every curriculum
-    return [
-        SuitePath(lexicon.make_path(route, [languages[i] for i in rng.integers(len(languages), size=len(route))]), {})
-        for route in routes
-    ]
-
-
-def evaluation_routes(holdout: tuple[int, int]) -> frozenset[tuple[str, ...]]:
-    """The route of every path any evaluation flies: the training routes (``seen``), the paper's
-    suites and the holdout suite of ``holdout = (count, seed)``. A generated curriculum never
-    trains on one of them."""
-    routes = {tuple(route) for route in training_routes()}
-    routes |= {entry.path.regions for name in suite_names() for entry in suite(name)}
-    routes |= {entry.path.regions for entry in holdout_suite(["en"], *holdout)}  # its routes: any languages
-    return frozenset(routes)
-
-
-def route_generator(settings: GenerateParams, holdout: tuple[int, int]) -> RouteGenerator:
-    """The generated curriculum's routes: through the regions the scripted pilot flies
-    (:data:`HOLDOUT_REGIONS`), none an evaluation route."""
-    return RouteGenerator(
-        excluded=evaluation_routes(holdout),
-        regions=HOLDOUT_REGIONS,
-        min_waypoints=settings.min_waypoints,
-        max_waypoints=settings.max_waypoints,
-    )
-
-
 def title(name: str) -> str:
     """A suite's title for tables and figures (the paper's, ``seen``'s, or the holdout suite's)."""
-    return "Holdout: generated paths, none of the paper's" if name == HOLDOUT else suite_title(name)
+    return HOLDOUT_TITLE if name == HOLDOUT else suite_title(name)
 
 
 def curriculum_suites(
-    languages: Sequence[str], extra: Sequence[str], holdout: tuple[int, int] | None = None
+    languages: Sequence[str], extra: Sequence[str], holdout: HoldoutParams | None = None
 ) -> dict[str, list[SuitePath]]:
     """``seen`` (the training paths in ``languages``), each suite named in ``extra``, then, given
-    ``holdout = (count, seed)``, the :func:`holdout_suite`."""
+    ``holdout`` (``evaluate.holdout``: its paths and seed), the :func:`holdout_suite`."""
     suites = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra}}
     if holdout is not None:
-        suites[HOLDOUT] = holdout_suite(languages, *holdout)
+        suites[HOLDOUT] = holdout_suite(languages, holdout.paths, holdout.seed)
     return suites
 
 
@@ -355,59 +312,6 @@ def suite_metrics(episodes: pd.DataFrame, paper: dict[str, float | None] | None 
         if paper is not None:
             metrics[name]["paper_reward"] = paper.get(name)
     return metrics
-
-
-class AgentPolicy:
-    """A trained model's deterministic actions for many episodes at once (a :data:`BatchPolicy`),
-    on guided observations, with part of them taken away for an ablation.
-
-    Each env is a ``GuidedLunarLander`` made with ``render_mode="rgb_array"``, its observations the 8
-    sensors; the policy renders the frames and embeds them in one batch (what
-    :class:`~pipeline.guidance.GuidedObservation` does for one env).
-
-    :param model: an SB3 or SBX model trained on ``guidance``'s observations.
-    :param guidance: the :class:`~pipeline.guidance.Guidance` the model was trained with.
-    :param ablation: None (the agent), or one of :data:`ABLATIONS`.
-    """
-
-    def __init__(self, model, guidance, ablation: str | None = None, lexicon: Lexicon | None = None) -> None:
-        from pipeline.guidance import SENSORS  # here: the summaries (``compare``) need no torch
-
-        if ablation is not None and ablation not in ABLATIONS:
-            raise ValueError(f"unknown ablation {ablation!r}; valid: {', '.join(ABLATIONS)}")
-        self.model, self.guidance, self.ablation = model, guidance, ablation
-        self.lexicon = lexicon or default_lexicon()
-        d = guidance.embedding_dim
-        self.frame_part, self.text_part = slice(SENSORS, SENSORS + d), slice(SENSORS + d, SENSORS + 2 * d)
-
-    def _phrase(self, run: EpisodeRun) -> str:
-        target = run.env.unwrapped.progress.target
-        if self.ablation == "text_shuffled":
-            return self.lexicon.phrase(SHUFFLED_REGION[target.region], target.language)
-        return target.text
-
-    def observe(self, runs: Sequence[EpisodeRun]) -> np.ndarray:
-        """The guided observations ``(len(runs), 8 + 2d)`` the model sees, ablated."""
-        sensors = np.stack([run.observation for run in runs])
-        images = np.stack([self.guidance.image(run.env) for run in runs])
-        texts = np.stack([self.guidance.text_embedding(self._phrase(run)) for run in runs])
-        observations = self.guidance.observe(sensors, images, texts)
-        if self.ablation == "text_zeroed":
-            observations[:, self.text_part] = 0.0
-        elif self.ablation == "frame_zeroed":
-            observations[:, self.frame_part] = 0.0
-        return observations
-
-    def __call__(self, runs: Sequence[EpisodeRun]) -> np.ndarray:
-        return self.model.predict(self.observe(runs), deterministic=True)[0]
-
-
-def pilot_policy(runs: Sequence[EpisodeRun]) -> np.ndarray:
-    """The scripted pilot (noise-free), a :data:`BatchPolicy`; it reads the envs, not the observations."""
-    from pipeline.pilot import ScriptedPilot
-
-    pilot = ScriptedPilot()
-    return np.stack([pilot.act(run.env.unwrapped) for run in runs])
 
 
 def route_length_table(routes: int = 20, first_seed: int = 0) -> str:

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from pipeline.agents import make_guided_env
 from pipeline.episodes import EpisodeResult, run_episode
 from pipeline.evaluation import SLIP_STEPS, PathKeeping
 from pipeline.fonts import font_for
 from pipeline.lexicon import Instruction, Waypoint
+from pipeline.training_envs import make_guided_env
 
 GIF_EVERY = 3  # env steps per GIF frame: 50 FPS / 3, played at 60 ms a frame, is real time
 GIF_FRAME_MS = 1000 * GIF_EVERY // 50

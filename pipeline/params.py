@@ -15,6 +15,7 @@ from typing import Any
 
 import yaml
 
+from pipeline.algorithms import ALGORITHMS, BACKENDS, RESERVED_HYPERPARAMETERS  # noqa: F401  (re-exported)
 from pipeline.errors import PipelineError
 from pipeline.lexicon import InstructionError, default_lexicon
 from pipeline.routes import MAX_WAYPOINTS, MIN_WAYPOINTS
@@ -36,20 +37,8 @@ MAX_EPOCHS = 100_000
 MAX_BATCH = 1_000_000
 MAX_ENVS = 1024
 MAX_BUFFER = 1_000_000_000  # replay buffer transitions (the memory it needs is checked before training)
-SECTIONS = (
-    "seed",
-    "collect",
-    "pairs",
-    "data_report",
-    "encoders",
-    "algo",
-    "curricula",
-    "training",
-    "sac",
-    "ppo",
-    "ddpg",
-    "evaluate",
-)
+# The top-level sections besides one per algorithm of the registry (pipeline.algorithms).
+SECTIONS = ("seed", "collect", "pairs", "data_report", "encoders", "algo", "curricula", "training", "evaluate")
 
 
 class ParamsError(PipelineError, ValueError):
@@ -185,10 +174,10 @@ class EncodersParams(_Recorded):
     """Stop after this many epochs without a better validation loss."""
 
 
-ALGOS = ("sac", "ppo", "ddpg")
+ALGOS = tuple(ALGORITHMS)  # the registry's, in its order
 CURRICULUM_KEYS = ("languages", "generate", "away_start")
 SHAPING_FORMS = ("discounted", "undiscounted")  # pipeline.shaping
-BACKENDS = ("sb3", "sbx")  # Stable-Baselines3 (PyTorch) and SBX (JAX): pipeline.agents
+DEFAULT_SHAPING_FORM = "undiscounted"  # params.yaml's: the discounted form learns here only with the pilot warm-up
 
 
 @dataclass(frozen=True)
@@ -245,7 +234,7 @@ class TrainingParams(_Recorded):
     """Training reward only: on a leg that changes row and column by one each, this share of the
     shaping's path left to fly goes through the corner the two regions share, the one way that stays
     on the path (``pipeline.shaping``); 0: straight to the target."""
-    shaping_form: str = limits(choices=SHAPING_FORMS, default="discounted")
+    shaping_form: str = limits(choices=SHAPING_FORMS, default=DEFAULT_SHAPING_FORM)
     """``discounted``: ``gamma * phi(s') - phi(s)``, phi = 0 at a terminal state (keeps the optimal
     policy); ``undiscounted``: ``phi(s') - phi(s)``, the earlier form (``pipeline.shaping``)."""
     part_way: float = limits(0.0, 1.0, default=0.0)
@@ -311,6 +300,37 @@ class Params(_Recorded):
     algos: dict[str, AlgoParams]
     training: TrainingParams
     evaluate: EvaluateParams
+
+    def curriculum(self, name: str) -> Curriculum:
+        """Everything about curriculum ``name`` in one place (what every stage reads of it)."""
+        if name not in self.curricula:
+            raise ParamsError(f"{PARAMS_FILE}: no curriculum {name!r}; curricula: {', '.join(self.curricula)}")
+        return Curriculum(name, self.curricula[name], self.generated.get(name), self.away_starts.get(name, 0.0), self)
+
+
+@dataclass(frozen=True)
+class Curriculum:
+    """One curriculum: the languages its paths are written in, where its training routes come from
+    (the paper's nine, or ``generate``: drawn afresh every episode), the share of its training
+    episodes that start away from the path, and, read from their own sections when asked for (a
+    stage records only the params it reads), its evaluation suites and its training steps."""
+
+    name: str
+    languages: tuple[str, ...]
+    generate: GenerateParams | None
+    """The route generator's settings (``curricula.<name>.generate``); None: the paper's training routes."""
+    away_start: float
+    _params: Params = field(repr=False, compare=False)
+
+    @property
+    def suites(self) -> tuple[str, ...]:
+        """The evaluation suites its agent flies besides ``seen`` (``evaluate.suites.<name>``)."""
+        return self._params.evaluate.suites[self.name]
+
+    @property
+    def steps(self) -> int:
+        """Its training's env steps with the selected algorithm (``<algo>.steps.<name>``)."""
+        return self._params.algos[self._params.algo].steps[self.name]
 
 
 class _Section:
@@ -390,9 +410,10 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     """Validate a params document (the content of ``params.yaml``)."""
     if not isinstance(document, Mapping):
         raise ParamsError(f"{PARAMS_FILE} must be a mapping of sections")
-    unknown = sorted(str(name) for name in set(document) - set(SECTIONS))
+    sections = (*SECTIONS[:-1], *ALGORITHMS, SECTIONS[-1])
+    unknown = sorted(str(name) for name in set(document) - set(sections))
     if unknown:
-        raise ParamsError(f"{PARAMS_FILE}: unknown section(s) {unknown}; valid sections: {', '.join(SECTIONS)}")
+        raise ParamsError(f"{PARAMS_FILE}: unknown section(s) {unknown}; valid sections: {', '.join(sections)}")
     seed = document.get("seed")
     low, high = (next(f for f in fields(Params) if f.name == "seed").metadata[k] for k in ("low", "high"))
     if isinstance(seed, bool) or not isinstance(seed, int) or not low <= seed <= high:
@@ -429,8 +450,8 @@ def parse_params(document: Mapping[str, Any]) -> Params:
         )
 
     algo = document.get("algo")
-    if algo not in ALGOS:
-        raise ParamsError(f"{PARAMS_FILE}: 'algo' is {algo!r}; valid algorithms: {', '.join(ALGOS)}")
+    if algo not in ALGORITHMS:  # the registry as it is now: a test registers one more
+        raise ParamsError(f"{PARAMS_FILE}: 'algo' is {algo!r}; valid algorithms: {', '.join(ALGORITHMS)}")
     curricula_section = document.get("curricula")
     if not isinstance(curricula_section, Mapping) or not curricula_section:
         raise ParamsError(f"{PARAMS_FILE}: 'curricula' must map curriculum names to {{languages: [...]}}")
@@ -456,7 +477,7 @@ def parse_params(document: Mapping[str, Any]) -> Params:
                 f"valid languages: {', '.join(lexicon.languages)}"
             )
         curricula[str(name)] = languages_of
-    algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGOS}
+    algos = {name: _algo_params(document, name, tuple(curricula)) for name in ALGORITHMS}
     training = _Section(document, "training", TrainingParams).read(TrainingParams)
 
     evaluate = _Section(document, "evaluate", EvaluateParams)
@@ -502,37 +523,9 @@ HYPERPARAMETER_RANGES = {
     "learning_starts": (0, MAX_STEPS, False),
 }
 
-# Keyword arguments that pipeline.agents sets itself, never params.
-RESERVED_HYPERPARAMETERS = frozenset(
-    {"policy", "env", "seed", "policy_kwargs", "action_noise", "verbose", "_init_setup_model"}
-)
-# The keyword arguments of each algorithm's class in each backend that ``hyperparameters`` may give:
-# the class's own less the reserved ones. Written out so that params are checked before any stage
-# imports SB3 or JAX; a test checks them against the classes' signatures.
-_OFF_POLICY = frozenset(
-    {"batch_size", "buffer_size", "device", "gamma", "gradient_steps", "learning_rate", "learning_starts"}
-    | {"n_steps", "replay_buffer_class", "replay_buffer_kwargs", "tau", "tensorboard_log", "train_freq"}
-)
-_SAC = _OFF_POLICY | {
-    "ent_coef",
-    "sde_sample_freq",
-    "stats_window_size",
-    "target_entropy",
-    "use_sde",
-    "use_sde_at_warmup",
-}
-_PPO = frozenset(
-    {"batch_size", "clip_range", "clip_range_vf", "device", "ent_coef", "gae_lambda", "gamma", "learning_rate"}
-    | {"max_grad_norm", "n_epochs", "n_steps", "normalize_advantage", "rollout_buffer_class", "rollout_buffer_kwargs"}
-    | {"sde_sample_freq", "target_kl", "tensorboard_log", "use_sde", "vf_coef"}
-)
+# The hyperparameters each algorithm's class takes, in each backend: the registry's (pipeline.algorithms).
 HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
-    ("sac", "sb3"): _SAC | {"optimize_memory_usage", "target_update_interval"},
-    ("sac", "sbx"): _SAC | {"param_resets", "policy_delay", "qf_learning_rate"},
-    ("ppo", "sb3"): _PPO | {"stats_window_size"},
-    ("ppo", "sbx"): _PPO,
-    ("ddpg", "sb3"): _OFF_POLICY | {"optimize_memory_usage"},
-    ("ddpg", "sbx"): _OFF_POLICY | {"qf_learning_rate"},
+    (name, backend): spec.hyperparameters[backend] for name, spec in ALGORITHMS.items() for backend in BACKENDS
 }
 
 
@@ -541,11 +534,11 @@ def _check_hyperparameters(hyperparameters: Any, key: str, name: str, backend: s
     ``name``'s class in ``backend``: known names, numbers in range."""
     if not isinstance(hyperparameters, Mapping):
         raise ParamsError(f"{PARAMS_FILE}: '{key}' must be a mapping of keyword arguments")
-    unknown = sorted(set(hyperparameters) - HYPERPARAMETERS[name, backend])
+    allowed = ALGORITHMS[name].hyperparameters[backend]
+    unknown = sorted(set(hyperparameters) - allowed)
     if unknown:
         raise ParamsError(
-            f"{PARAMS_FILE}: '{key}' has unknown {unknown}; allowed for {backend} {name}: "
-            f"{', '.join(sorted(HYPERPARAMETERS[name, backend]))}"
+            f"{PARAMS_FILE}: '{key}' has unknown {unknown}; allowed for {backend} {name}: {', '.join(sorted(allowed))}"
         )
     for hyperparameter, (low, high, low_open) in HYPERPARAMETER_RANGES.items():
         value = hyperparameters.get(hyperparameter)

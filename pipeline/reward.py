@@ -46,6 +46,24 @@ class LanderState:
         self.region = region_of(self.x, self.y)
 
 
+def start_problem(path: Instruction, start: int, origin: str | None) -> str | None:
+    """What is wrong with starting ``path`` at waypoint ``start`` (away from the path in region
+    ``origin``, or not), or None: the one check for :class:`PathProgress` and the env's reset."""
+    if origin is None and not 0 <= start < len(path) - 1:
+        return f"start {start} is not a waypoint before the last of {path.instruction!r} (0 to {len(path) - 2})"
+    if origin is not None and not 0 <= start < len(path):
+        return (
+            f"start {start} is not a waypoint of {path.instruction!r} (0 to {len(path) - 1}): the first target "
+            "of a start away from the path"
+        )
+    if origin is not None and origin == path.waypoints[start].region:
+        return (
+            f"origin {origin!r} is the region of waypoint {start}, the first target's region: give another origin, "
+            "or start there with origin=None"
+        )
+    return None
+
+
 class PathProgress:
     """Tracks which waypoints of a path have been reached, in order.
 
@@ -62,12 +80,9 @@ class PathProgress:
     """
 
     def __init__(self, path: Instruction, start: int = 0, origin: str | None = None) -> None:
-        if origin is None and not 0 <= start < len(path) - 1:
-            raise ValueError(f"start must be a waypoint before the last, in [0, {len(path) - 2}], not {start}")
-        if origin is not None and not 0 <= start < len(path):
-            raise ValueError(f"the first target must be a waypoint of the path, in [0, {len(path) - 1}], not {start}")
-        if origin is not None and origin == path.waypoints[start].region:
-            raise ValueError(f"origin {origin!r} is the first target's region: start there with origin=None")
+        problem = start_problem(path, start, origin)
+        if problem is not None:
+            raise ValueError(problem)
         self.path = path
         self.reached = start + 1 if origin is None else start
         self._origin = origin

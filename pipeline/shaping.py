@@ -50,7 +50,7 @@ from dataclasses import dataclass
 
 import gymnasium as gym
 
-from pipeline.params import SHAPING_FORMS
+from pipeline.params import SHAPING_FORMS, TrainingParams
 from pipeline.regions import LANDED_Y, PAD_X, REGION_H
 from pipeline.reward import SETTLE_STEPS
 
@@ -78,6 +78,8 @@ class Shaping:
     gamma: float = 1.0
     """The discount of the algorithm that trains on the shaped reward."""
     form: str = "discounted"
+    """Potential-based (``discounted``, the policy-preserving form) unless given; the pipeline's is
+    ``training.shaping_form`` (:func:`from_params`), by default :data:`~pipeline.params.DEFAULT_SHAPING_FORM`."""
     step_penalty: float = 1.0
     """What a step the paper's reward pays -1 for (no progress, or off the path) costs in training."""
     off_path: float = 0.0
@@ -95,6 +97,20 @@ class Shaping:
             raise ValueError(f"gamma must be in (0, 1], not {self.gamma}")
         if self.form not in SHAPING_FORMS:
             raise ValueError(f"form must be one of {', '.join(SHAPING_FORMS)}, not {self.form!r}")
+
+    @classmethod
+    def from_params(cls, training: TrainingParams, gamma: float) -> Shaping:
+        """The shaping that params section ``training`` asks for, under the training algorithm's ``gamma``."""
+        return cls(
+            coef=training.shaping,
+            landing=training.landing_shaping,
+            touchdown=training.touchdown_shaping,
+            gamma=gamma,
+            form=training.shaping_form,
+            step_penalty=training.step_penalty,
+            off_path=training.off_path_penalty,
+            corner=training.corner_shaping,
+        )
 
     @property
     def active(self) -> bool:

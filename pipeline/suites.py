@@ -11,8 +11,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from pipeline.lexicon import Instruction, InstructionError, Lexicon, default_lexicon
+from pipeline.regions import REGIONS
+from pipeline.routes import RouteGenerator, draw_routes
+
+if TYPE_CHECKING:
+    from pipeline.params import EvaluateParams, GenerateParams, HoldoutParams
 
 PAPER_LANGUAGES = ("en", "te", "ta", "ml")
 
@@ -92,3 +100,85 @@ def all_paths(lexicon: Lexicon | None = None) -> dict[str, list[Instruction]]:
     groups = {"training": training_paths(PAPER_LANGUAGES, lexicon)}
     groups.update({name: [entry.path for entry in suite(name, lexicon)] for name in suite_names()})
     return groups
+
+
+HOLDOUT = "holdout"  # the generated suite
+HOLDOUT_TITLE = "Holdout: generated paths, none of the paper's"
+# The scripted pilot cannot fly bottom left and bottom right reliably: the terrain there often
+# rises into the region (on 50 drawn paths through all regions it succeeded 80% of the time,
+# 0-2 of 5 on many paths through them). A path the oracle cannot fly is no fair test, so the
+# holdout paths keep to the other regions (99.6% and 97.2% pilot success on two draws of 50).
+HOLDOUT_REGIONS = tuple(r for r in REGIONS if r not in ("bottom left", "bottom right"))
+
+
+def holdout_suite(languages: Sequence[str], count: int, seed: int, lexicon: Lexicon | None = None) -> list[SuitePath]:
+    """``count`` generated paths (``pipeline.routes``: 3 to 8 waypoints, at least half of them flying
+    upward or revisiting a region) through :data:`HOLDOUT_REGIONS`, none a training route or a path
+    of the paper's suites, each waypoint in a language drawn from ``languages``. ``seed`` is the
+    suite's own (``evaluate.holdout.seed``), not the pipeline's: every seed's agents fly the same paths."""
+    lexicon = lexicon or default_lexicon()
+    languages = lexicon.check_languages(languages)
+    excluded = [*training_routes(), *(entry.path.regions for name in suite_names() for entry in suite(name, lexicon))]
+    routes = draw_routes(count, seed, excluded=excluded, regions=HOLDOUT_REGIONS)
+    rng = np.random.default_rng([seed, 1])  # the languages apart from the routes: same routes for every curriculum
+    return [
+        SuitePath(lexicon.make_path(route, [languages[i] for i in rng.integers(len(languages), size=len(route))]), {})
+        for route in routes
+    ]
+
+
+def evaluation_routes(holdout: HoldoutParams) -> frozenset[tuple[str, ...]]:
+    """The route of every path any evaluation flies: the training routes (``seen``), the paper's
+    suites and the ``holdout`` suite (``evaluate.holdout``: its paths and seed). A generated
+    curriculum never trains on one of them."""
+    routes = {tuple(route) for route in training_routes()}
+    routes |= {entry.path.regions for name in suite_names() for entry in suite(name)}
+    routes |= {entry.path.regions for entry in holdout_suite(["en"], holdout.paths, holdout.seed)}  # any languages
+    return frozenset(routes)
+
+
+def route_generator(settings: GenerateParams, holdout: HoldoutParams) -> RouteGenerator:
+    """The generated curriculum's routes: through the regions the scripted pilot flies
+    (:data:`HOLDOUT_REGIONS`), none an evaluation route."""
+    return RouteGenerator(
+        excluded=evaluation_routes(holdout),
+        regions=HOLDOUT_REGIONS,
+        min_waypoints=settings.min_waypoints,
+        max_waypoints=settings.max_waypoints,
+    )
+
+
+@dataclass(frozen=True)
+class Suite:
+    """An evaluation suite as a curriculum's agent flies it: its paths and how many times each."""
+
+    name: str
+    title: str
+    entries: list[SuitePath]
+    episodes: int
+    """Episodes per path flown by the agent and by the pilot."""
+    ablation_episodes: int
+    """Episodes per path flown by each ablation."""
+    generated: bool
+    """Drawn with its own seed (the holdout suite), not one of the paper's: it has no paper numbers."""
+
+
+def evaluation_suites(languages: Sequence[str], extra: Sequence[str], settings: EvaluateParams) -> dict[str, Suite]:
+    """The suites an agent trained on ``languages`` flies: ``seen`` (its training paths), each of
+    ``extra`` (the paper's), then the generated holdout suite (``evaluate.holdout``), each with its
+    episode counts from the ``evaluate`` section."""
+    holdout = settings.holdout
+    fixed = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra}}
+    suites = {
+        name: Suite(name, suite_title(name), entries, settings.episodes, settings.ablation_episodes, generated=False)
+        for name, entries in fixed.items()
+    }
+    suites[HOLDOUT] = Suite(
+        HOLDOUT,
+        HOLDOUT_TITLE,
+        holdout_suite(languages, holdout.paths, holdout.seed),
+        holdout.episodes,
+        min(settings.ablation_episodes, holdout.episodes),
+        generated=True,
+    )
+    return suites

@@ -8,30 +8,18 @@ from conftest import policy_parameters
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import pipeline  # noqa: F401
-from pipeline.agents import (
-    CLONED_STD,
-    Checkpoint,
-    GuidedEvalCallback,
-    PilotWarmup,
-    TrainingDiagnostics,
-    algorithm,
-    checkpoint_folders,
-    clone_pilot,
-    discount,
-    discounted_returns,
-    make_guided_env,
-    make_model,
-    make_training_env,
-    pilot_cloning,
-    piloted,
-    resume,
-)
+from pipeline.agents import make_model
+from pipeline.algorithms import algorithm, discount
 from pipeline.bench import in_backend
+from pipeline.callbacks import GuidedEvalCallback, TrainingDiagnostics
+from pipeline.checkpoints import Checkpoint, checkpoint_folders, resume
 from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
 from pipeline.pilot import ScriptedPilot
 from pipeline.shaping import Shaping
+from pipeline.training_envs import make_guided_env, make_training_env
+from pipeline.warmup import CLONED_STD, PilotWarmup, clone_pilot, discounted_returns, pilot_cloning, piloted
 
 LEXICON = default_lexicon()
 
@@ -370,3 +358,30 @@ def test_training_leaves_no_sb3_folder_in_the_temp_directory(name, params, guida
     model.learn(64)
     # torch itself makes its compiler's cache folder (torchinductor_<user>) when an optimizer is built.
     assert [path.name for path in temp.iterdir() if path.name.startswith("SB3-")] == []
+
+
+def test_a_new_algorithm_is_a_registry_entry_and_a_params_section(default_params_document, guidance, monkeypatch):
+    from stable_baselines3 import TD3
+
+    from pipeline import algorithms
+    from pipeline.agents import make_model
+    from pipeline.training_envs import make_training_env
+    from pipeline.warmup import pilot_warmup
+
+    td3 = algorithms.Algorithm(
+        "td3",
+        {"sb3": "stable_baselines3:TD3", "sbx": "sbx:TD3"},
+        {name: algorithms._OFF_POLICY | {"policy_delay", "target_policy_noise"} for name in algorithms.BACKENDS},
+        off_policy=True,
+    )
+    monkeypatch.setitem(algorithms.ALGORITHMS, "td3", td3)
+    document = {**default_params_document, "algo": "td3"}
+    document["td3"] = {**default_params_document["ddpg"], "backend": "sb3", "per_backend": {}}
+    document["td3"]["hyperparameters"] = {**document["td3"]["hyperparameters"], "policy_delay": 2}
+    with pytest.raises(ParamsError, match="'td3.hyperparameters' has unknown"):
+        parse_params({**document, "td3": {**document["td3"], "hyperparameters": {"qf_learning_rate": 1e-3}}})
+    settings = quick(parse_params(document).algos["td3"])
+    warmup = pilot_warmup("td3", "sb3", 50, 0.3, seed=0)  # off-policy: the pilot flies into its buffer
+    model = make_model("td3", settings, make_training_env(["te"], settings.n_envs, guidance, seed=0), 0, warmup)
+    model.learn(120)
+    assert isinstance(model, TD3) and model.policy_delay == 2 and model.num_timesteps >= 120

@@ -6,11 +6,10 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.env import GuidedLunarLander
-from pipeline.evaluation import HOLDOUT_REGIONS
 from pipeline.lexicon import InstructionError
 from pipeline.regions import WORLD_H, region_center
 from pipeline.routes import RouteGenerator
-from pipeline.suites import training_paths
+from pipeline.suites import HOLDOUT_REGIONS, training_paths
 
 INFO_KEYS = {
     "path",

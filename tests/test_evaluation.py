@@ -6,36 +6,32 @@ import pandas as pd
 import pytest
 
 import pipeline  # noqa: F401
-from pipeline.agents import make_guided_env, make_model, monitored_env
+from pipeline.agents import make_model
 from pipeline.episodes import EpisodeResult, EpisodeRun, run_episodes
 from pipeline.evaluation import (
-    ABLATIONS,
-    HOLDOUT,
-    SHUFFLED_REGION,
     SLIP_STEPS,
-    AgentPolicy,
     EpisodeRecord,
     PathKeeping,
     curriculum_suites,
     episode_seed,
     episodes_table,
     fly_suites,
-    holdout_suite,
     leg_box,
     per_path,
-    pilot_policy,
     suite_metrics,
     summarize,
     wilson_interval,
 )
 from pipeline.guidance import SENSORS
 from pipeline.lexicon import Instruction, Waypoint, default_lexicon
-from pipeline.params import parse_params
+from pipeline.params import HoldoutParams, ParamsError, parse_params
 from pipeline.pilot import ScriptedPilot
+from pipeline.policies import ABLATIONS, SHUFFLED_REGION, AgentPolicy, pilot_policy
 from pipeline.regions import region_of
 from pipeline.reward import PathProgress
 from pipeline.routes import is_demanding, is_valid_route
-from pipeline.suites import SEEN, paper_average, suite, suite_names, training_routes
+from pipeline.suites import HOLDOUT, SEEN, holdout_suite, paper_average, suite, suite_names, training_routes
+from pipeline.training_envs import make_guided_env, monitored_env
 
 # The paper's Tables 3-5, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
 TC, TL, TR = "top center", "top left", "top right"
@@ -325,7 +321,7 @@ def test_a_text_blind_tour_succeeds_on_the_seen_paths_but_is_not_faithful():
     ("languages", "extra"), [(["te"], ["unseen_telugu"]), (["en", "te", "ta", "ml"], ["mixed", "unseen_multi"])]
 )
 def test_the_scripted_pilot_is_faithful_on_every_suite(languages, extra):
-    suites = curriculum_suites(languages, extra, holdout=(50, 2024))
+    suites = curriculum_suites(languages, extra, holdout=HoldoutParams(paths=50, episodes=4, seed=2024))
     records = fly_suites(pilot_envs(8), pilot_policy, suites, episodes=2, seed=0, condition="pilot")
     table = episodes_table(records).to_pandas()
     for name, episodes in table.groupby("suite"):
@@ -345,7 +341,10 @@ def test_the_holdout_suite_is_new_valid_demanding_and_its_own():
     assert [e.path.regions for e in telugu] == routes and {lang for e in telugu for lang in e.path.languages} == {"te"}
     assert [e.path for e in holdout_suite(["en", "te", "ta", "ml"], 50, seed=2024)] == [e.path for e in multi]
     assert [e.path.regions for e in holdout_suite(["te"], 50, seed=7)] != routes
-    assert list(curriculum_suites(["te"], [], holdout=(50, 2024))) == [SEEN, HOLDOUT]
+    assert list(curriculum_suites(["te"], [], holdout=HoldoutParams(paths=50, episodes=4, seed=2024))) == [
+        SEEN,
+        HOLDOUT,
+    ]
 
 
 def test_the_shuffled_text_is_a_derangement():
@@ -375,3 +374,42 @@ def test_ablations_change_only_their_part_of_the_observation(default_params_docu
             assert not ablated[changed].any()
     with pytest.raises(ValueError, match="text_zeroed"):
         AgentPolicy(model, guidance, "no_text")
+
+
+def test_a_new_suite_is_an_entry_of_the_suites_data_and_flies_as_the_paper_suites(default_params_document, monkeypatch):
+    import copy
+
+    from pipeline import suites as suites_module
+    from pipeline.params import parse_params
+    from pipeline.suites import evaluation_suites
+
+    document = copy.deepcopy(suites_module._document())
+    document["suites"]["upward"] = {
+        "title": "Upward and back",
+        "paths": [
+            {
+                "waypoints": [
+                    ["top center", "ta"],
+                    ["middle left", "te"],
+                    ["top left", "ml"],
+                    ["middle center", "en"],
+                    ["bottom center", "ta"],
+                ],
+                "paper_reward": {},
+            }
+        ],
+    }
+    monkeypatch.setattr(suites_module, "_document", lambda: document)
+    params = copy.deepcopy(default_params_document)
+    params["evaluate"]["suites"]["telugu"] = ["unseen_telugu", "upward"]
+    course = parse_params(params).curriculum("telugu")
+    flown = evaluation_suites(course.languages, course.suites, parse_params(params).evaluate)
+    assert list(flown) == [SEEN, "unseen_telugu", "upward", HOLDOUT]
+    upward = flown["upward"]
+    assert upward.title == "Upward and back" and not upward.generated and len(upward.entries) == 1
+    assert upward.episodes == params["evaluate"]["episodes"] and flown[HOLDOUT].generated
+    records = fly_suites(pilot_envs(1), pilot_policy, {"upward": upward.entries}, episodes=1, seed=0, condition="pilot")
+    assert records[0].result.success
+    params["evaluate"]["suites"]["telugu"] = ["sideways"]
+    with pytest.raises(ParamsError, match="'evaluate.suites.telugu' must list suites of .*upward"):
+        parse_params(params)

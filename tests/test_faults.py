@@ -21,15 +21,8 @@ from PIL import Image
 from test_agents import quick, train_with_checkpoints
 from test_shipped import tiny_agent
 
-from pipeline.agents import (
-    MODEL_FILE,
-    RECORD_FILE,
-    Checkpoint,
-    checkpoint_folders,
-    load_agent,
-    make_training_env,
-    resume,
-)
+from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent
+from pipeline.checkpoints import Checkpoint, checkpoint_folders, resume
 from pipeline.cli import main as cli
 from pipeline.errors import PipelineError
 from pipeline.flight import write_gif
@@ -40,6 +33,7 @@ from pipeline.params import MAX_STEPS, ParamsError, parse_params
 from pipeline.shipped import SHIPPED
 from pipeline.stages import outputs
 from pipeline.stages.train_agent import CHECKPOINTS_VARIABLE, check_memory
+from pipeline.training_envs import make_training_env
 
 PYTHON = sys.executable
 

@@ -19,9 +19,10 @@ from pipeline.compare import (
     summary_markdown,
     trained_with,
 )
-from pipeline.evaluation import ABLATIONS, HOLDOUT, SUMMARY_KEYS
+from pipeline.evaluation import SUMMARY_KEYS
 from pipeline.params import ALGOS, load_params
-from pipeline.suites import SEEN
+from pipeline.policies import ABLATIONS
+from pipeline.suites import HOLDOUT, SEEN
 
 PARAMS = load_params(ROOT / "params.yaml")
 FINGERPRINT_ATOL = 1e-6  # float32 rounding of actions in [-1, 1] on another CPU

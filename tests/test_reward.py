@@ -182,7 +182,7 @@ def test_a_start_away_from_the_path_makes_its_waypoint_the_first_target():
     assert later.ready_to_land and later.target_point() == (PAD_X, LANDED_Y)
     with pytest.raises(ValueError, match="first target's region"):
         PathProgress(PATH, start=1, origin="top right")
-    with pytest.raises(ValueError, match="first target must be a waypoint"):
+    with pytest.raises(ValueError, match="not a waypoint of .* the first target"):
         PathProgress(PATH, start=4, origin="top left")
 
 

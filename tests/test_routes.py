@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from pipeline.evaluation import HOLDOUT_REGIONS
 from pipeline.regions import REGIONS
 from pipeline.routes import (
     RouteGenerator,
@@ -13,6 +12,7 @@ from pipeline.routes import (
     random_route,
     revisits,
 )
+from pipeline.suites import HOLDOUT_REGIONS
 
 
 def test_neighbours_are_the_eight_around_a_region():
@@ -50,11 +50,11 @@ def test_drawn_routes_are_distinct_new_and_half_demanding():
 
 
 def test_the_generated_curriculum_never_draws_an_evaluation_route():
-    from pipeline.evaluation import HOLDOUT, curriculum_suites, evaluation_routes, route_generator
-    from pipeline.params import GenerateParams
-    from pipeline.suites import suite_names
+    from pipeline.evaluation import curriculum_suites
+    from pipeline.params import GenerateParams, HoldoutParams
+    from pipeline.suites import HOLDOUT, evaluation_routes, route_generator, suite_names
 
-    holdout = (50, 2024)
+    holdout = HoldoutParams(paths=50, episodes=4, seed=2024)
     excluded = evaluation_routes(holdout)
     suites = curriculum_suites(["en", "te", "ta", "ml"], suite_names(), holdout=holdout)
     flown = {entry.path.regions for entries in suites.values() for entry in entries}

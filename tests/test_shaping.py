@@ -5,13 +5,13 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 
 import pipeline  # noqa: F401
-from pipeline.agents import make_training_env, monitored_env
 from pipeline.evaluation import PathKeeping
 from pipeline.lexicon import default_lexicon
 from pipeline.pilot import ScriptedPilot
 from pipeline.regions import LANDED_Y, PAD_X, REGION_H, REGION_W, region_center
 from pipeline.reward import PathProgress
 from pipeline.shaping import LANDING_BAND, ProgressShaping, Shaping
+from pipeline.training_envs import make_training_env, monitored_env
 
 LEXICON = default_lexicon()
 PATH = LEXICON.parse("top center, top right, middle right, bottom center")

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_agents import quick
 
-from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent, make_model, make_training_env
+from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent, make_model
 from pipeline.bench import in_backend
 from pipeline.integrity import file_md5
 from pipeline.params import ALGOS, BACKENDS
@@ -22,6 +22,7 @@ from pipeline.shipped import (
     ship,
 )
 from pipeline.stages import outputs
+from pipeline.training_envs import make_training_env
 
 
 def tiny_agent(name, backend, params, guidance, folder):

@@ -20,9 +20,10 @@ import pytest
 import yaml
 from conftest import ROOT, policy_parameters, shown_numbers, with_overrides
 
-from pipeline.agents import CLONED_STD, CLONING_EPOCHS
-from pipeline.evaluation import ABLATIONS, SUMMARY_KEYS
+from pipeline.evaluation import SUMMARY_KEYS
 from pipeline.params import RECORD_VARIABLE
+from pipeline.policies import ABLATIONS
+from pipeline.warmup import CLONED_STD, CLONING_EPOCHS
 
 STAGES = (
     "collect",
@@ -394,7 +395,7 @@ def file_bytes(folder: Path) -> dict[str, bytes]:
 
 def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:
     """A trained agent's learned arrays, its final evaluation, and its curves (steps and values)."""
-    from pipeline.agents import algorithm
+    from pipeline.algorithms import algorithm
 
     folder = project / "models/agents" / curriculum
     record = json.loads((folder / "agent.json").read_text())

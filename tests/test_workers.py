@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from conftest import with_overrides
 
-from pipeline.agents import clone_pilot, make_model, make_training_env, pilot_cloning
+from pipeline.agents import make_model
 from pipeline.params import ParamsError, parse_params
+from pipeline.training_envs import make_training_env
+from pipeline.warmup import clone_pilot, pilot_cloning
 from pipeline.workers import WorkerVecEnv, shares
 
 LANGUAGES = ["en", "te", "ta", "ml"]

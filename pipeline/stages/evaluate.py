@@ -29,29 +29,25 @@ from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 
-from pipeline.agents import checked_agent_record, load_agent, monitored_env
+from pipeline.agents import checked_agent_record, load_agent
 from pipeline.datasets import write_table
 from pipeline.evaluation import (
-    ABLATIONS,
     ABLATIONS_DIR,
     AGENT,
-    EPISODES_AT_ONCE,
     EPISODES_SCHEMA,
-    HOLDOUT,
     PILOT,
-    AgentPolicy,
-    curriculum_suites,
     episodes_table,
     fly_suites,
     per_path,
-    pilot_policy,
     suite_metrics,
 )
 from pipeline.guidance import Guidance
 from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
+from pipeline.policies import ABLATIONS, EPISODES_AT_ONCE, AgentPolicy, pilot_policy
 from pipeline.processes import die_with_parent
 from pipeline.stages import outputs, run_stage
-from pipeline.suites import paper_average
+from pipeline.suites import evaluation_suites, paper_average
+from pipeline.training_envs import monitored_env
 
 EPISODES_FILE = "episodes.parquet"
 # The agent's success and faithful success per suite, one small metrics file each (DVC metrics).
@@ -74,28 +70,23 @@ def write_json(file, document: dict) -> None:
     file.write_text(json.dumps(document, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
 
 
-def fly_condition(curriculum: str, condition: str, holdout: bool) -> list:
-    """Every episode of one condition (the agent, the pilot or an ablation) on the curriculum's paper
-    suites, or, with ``holdout``, on its holdout suite."""
+def fly_condition(curriculum: str, condition: str, generated: bool) -> list:
+    """Every episode of one condition (the agent, the pilot or an ablation) on the curriculum's
+    fixed suites, or, with ``generated``, on its generated ones (the holdout)."""
     params = load_params()
-    settings = params.evaluate
-    languages = params.curricula[curriculum]
-    suites = curriculum_suites(
-        languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
-    )
+    course = params.curriculum(curriculum)
+    languages = course.languages
+    suites = [
+        s for s in evaluation_suites(languages, course.suites, params.evaluate).values() if s.generated == generated
+    ]
     if condition == PILOT:
         envs, policy = [gym.make("GuidedLunarLander-v0") for _ in range(EPISODES_AT_ONCE)], pilot_policy
     else:
         model, _, guidance = load_agent(outputs.AGENTS / curriculum, outputs.ENCODERS)
         envs = [monitored_env(languages) for _ in range(EPISODES_AT_ONCE)]
         policy = AgentPolicy(model, guidance, None if condition == AGENT else condition)
-    episodes = (settings.episodes, settings.holdout.episodes)
-    if condition in ABLATIONS:
-        episodes = (settings.ablation_episodes, min(settings.ablation_episodes, settings.holdout.episodes))
-    if holdout:
-        return fly_suites(envs, policy, {HOLDOUT: suites[HOLDOUT]}, episodes[1], params.seed, condition)
-    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
-    return fly_suites(envs, policy, paper_suites, episodes[0], params.seed, condition)
+    (episodes,) = {s.ablation_episodes if condition in ABLATIONS else s.episodes for s in suites}  # one count a job
+    return fly_suites(envs, policy, {s.name: s.entries for s in suites}, episodes, params.seed, condition)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -104,22 +95,20 @@ def main(argv: list[str] | None = None) -> None:
     if len(argv) != 1 or argv[0] not in params.curricula:
         raise ParamsError(f"usage: evaluate <curriculum>; curricula in {PARAMS_FILE}: {', '.join(params.curricula)}")
     curriculum = argv[0]
-    languages = params.curricula[curriculum]
-    settings = params.evaluate
+    course = params.curriculum(curriculum)
+    languages = course.languages
     # A missing, damaged or replaced agent fails here, before any flight.
     record = checked_agent_record(outputs.AGENTS / curriculum)
     Guidance(outputs.ENCODERS, expected_checksum=record["encoder_checksum"])
-    suites = curriculum_suites(
-        languages, settings.suites[curriculum], holdout=(settings.holdout.paths, settings.holdout.seed)
-    )
+    suites = evaluation_suites(languages, course.suites, params.evaluate)
 
     # Every flight first, before a file is written: the outputs are swapped in whole at the end.
-    # The five conditions, each on the paper suites and on the holdout suite, are ten independent
+    # The five conditions, each on the fixed suites and on the generated one, are ten independent
     # jobs (every episode has its own seed, and each job's batches follow from its own episodes):
     # as many processes at once as there are cores, and the records are the same whatever the count
-    # or the order. The holdout jobs, the largest, go first, so that the cores finish close together.
+    # or the order. The generated jobs, the largest, go first, so that the cores finish close together.
     conditions = (AGENT, PILOT, *ABLATIONS)
-    jobs = [(condition, holdout) for holdout in (True, False) for condition in conditions]
+    jobs = [(condition, generated) for generated in (True, False) for condition in conditions]
     workers = min(len(jobs), os.cpu_count() or 1)
     if workers > 1:
         context = multiprocessing.get_context("spawn")
@@ -135,14 +124,15 @@ def main(argv: list[str] | None = None) -> None:
 
 def write_outputs(report, data, flown, conditions, curriculum, record, suites, languages) -> dict:
     """The stage's tables and metrics files in folders ``report`` and ``data``; the summaries."""
-    paper_suites = {name: entries for name, entries in suites.items() if name != HOLDOUT}
-    records = [record for condition in conditions for holdout in (False, True) for record in flown[condition, holdout]]
+    records = [
+        record for condition in conditions for generated in (False, True) for record in flown[condition, generated]
+    ]
     table = episodes_table(records)
     write_table(table, data / EPISODES_FILE, EPISODES_SCHEMA)
 
     frame = table.drop_columns(["trajectory_x", "trajectory_y"]).to_pandas()
     algo = record["algo"]
-    paper = {name: paper_average(name, languages, algo) for name in paper_suites}  # none for holdout
+    paper = {name: paper_average(name, languages, algo) for name, s in suites.items() if not s.generated}
     summaries = {}
     for condition, group in frame.groupby("condition", sort=False):
         summaries[condition] = suite_metrics(group, paper if condition == AGENT else None)
@@ -157,8 +147,8 @@ def write_outputs(report, data, flown, conditions, curriculum, record, suites, l
     rows["pilot_reward"] = per_path(frame[frame.condition == PILOT]).reward.to_numpy()
     paper_rewards = {
         (name, number): entry.paper_reward.get(algo)
-        for name, entries in suites.items()
-        for number, entry in enumerate(entries, start=1)
+        for name, s in suites.items()
+        for number, entry in enumerate(s.entries, start=1)
     }
     rows["paper_reward"] = [paper_rewards[(s, n)] for s, n in zip(rows.suite, rows.path_number, strict=True)]
     rows.insert(0, "label", [f"{s} {n}" for s, n in zip(rows.suite, rows.path_number, strict=True)])

@@ -19,24 +19,17 @@ from matplotlib.patches import Rectangle
 
 from pipeline.agents import load_agent
 from pipeline.datasets import read_table
-from pipeline.evaluation import (
-    ABLATIONS,
-    AGENT,
-    EPISODES_SCHEMA,
-    PILOT,
-    SLIP_STEPS,
-    curriculum_suites,
-    diagonal_legs,
-    title,
-)
+from pipeline.evaluation import AGENT, EPISODES_SCHEMA, PILOT, SLIP_STEPS, diagonal_legs
 from pipeline.flight import flight_images, fly, write_gif
 from pipeline.lexicon import parse_instruction
 from pipeline.params import Params, load_params
 from pipeline.plots import save_figure
+from pipeline.policies import ABLATIONS
 from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center
 from pipeline.reward import LEG_ON_PAD_REWARD
 from pipeline.stages import outputs, run_stage
 from pipeline.stages.evaluate import EPISODES_FILE, metrics_file
+from pipeline.suites import evaluation_suites
 
 CURVES = ("success_rate", "mean_reward", "completion", "mean_length")
 PAD_HALF_WIDTH = 2.0  # LunarLander's helipad: 2 of its 10 terrain chunks of 2 world units
@@ -195,7 +188,8 @@ def gif_flight(episodes: pd.DataFrame) -> pd.Series:
 
 def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[list[str], list[str], list[str]]:
     """(headline table rows, reward cost rows, page section) of one curriculum; draws its figures."""
-    languages = params.curricula[curriculum]
+    course = params.curriculum(curriculum)
+    languages = course.languages
     made_by = f"evaluate@{curriculum}"
     summaries = {c: read_json(metrics_file(curriculum, c), made_by) for c in (AGENT, PILOT, *ABLATIONS)}
     rows = pd.read_csv(outputs.EVAL_REPORT / curriculum / "paths.csv")
@@ -203,10 +197,10 @@ def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[
     episodes = table.to_pandas()
     agent_episodes = episodes[episodes.condition == AGENT]
     model, record, guidance = load_agent(outputs.AGENTS / curriculum, outputs.ENCODERS)
-    holdout = (params.evaluate.holdout.paths, params.evaluate.holdout.seed)
 
     headline, section = [], [f"## The {curriculum} agent ({', '.join(languages)})", ""]
-    for name, entries in curriculum_suites(languages, params.evaluate.suites[curriculum], holdout).items():
+    for name, suite in evaluation_suites(languages, course.suites, params.evaluate).items():
+        entries = suite.entries
         m, p = summaries[AGENT][name], summaries[PILOT][name]
         paper = "–" if m["paper_reward"] is None else f"{m['paper_reward']:g}"
         ablated = " | ".join(rate(summaries[a][name], "success") for a in ABLATIONS)
@@ -217,7 +211,7 @@ def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[
         )
         suite_episodes = agent_episodes[agent_episodes.suite == name]
         stem = f"{curriculum}_{name}"
-        plot_trajectories(suite_episodes, entries, f"{curriculum} agent: {title(name)}", figures / f"{stem}.png")
+        plot_trajectories(suite_episodes, entries, f"{curriculum} agent: {suite.title}", figures / f"{stem}.png")
         chosen = gif_flight(suite_episodes)
         path = entries[int(chosen.path_number) - 1].path
         flight = fly(model, guidance, path, seed=int(chosen.seed), record_frames=True)
@@ -231,7 +225,7 @@ def curriculum_section(params: Params, curriculum: str, figures: Path) -> tuple[
             for condition in (AGENT, *ABLATIONS, PILOT)
         ]
         section += [
-            f"### {title(name)}",
+            f"### {suite.title}",
             "",
             f"{m['episodes']} agent episodes ({m['episodes'] // len(entries)} per path). Paper's average reward for "
             f"{record['algo'].upper()}: {paper}; this run: {m['reward']:.1f}, success {rate(m, 'success')}, "

@@ -47,25 +47,11 @@ from dvclive import Live
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm import tqdm
 
-from pipeline.agents import (
-    DIGESTS,
-    MODEL_FILE,
-    RECORD_FILE,
-    Checkpoint,
-    GuidedEvalCallback,
-    TrainingDiagnostics,
-    checkpoint_folders,
-    clone_pilot,
-    discount,
-    folder_digests,
-    make_model,
-    make_training_env,
-    pilot_cloning,
-    pilot_warmup,
-    resume,
-)
+from pipeline.agents import MODEL_FILE, RECORD_FILE, make_model
+from pipeline.algorithms import discount
+from pipeline.callbacks import GuidedEvalCallback, TrainingDiagnostics
+from pipeline.checkpoints import DIGESTS, Checkpoint, checkpoint_folders, folder_digests, resume
 from pipeline.errors import PipelineError
-from pipeline.evaluation import route_generator
 from pipeline.guidance import SENSORS, Guidance
 from pipeline.integrity import check_keyed_digests, file_md5
 from pipeline.machine import machine_description, use_torch_threads
@@ -73,6 +59,9 @@ from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
 from pipeline.processes import die_with_parent
 from pipeline.shaping import Shaping
 from pipeline.stages import outputs, run_stage
+from pipeline.suites import route_generator
+from pipeline.training_envs import make_training_env
+from pipeline.warmup import clone_pilot, pilot_cloning, pilot_warmup
 
 CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
 JOBS_VARIABLE = "GUIDED_LANDER_JOBS"  # how many curricula train at once (default: all of them)
@@ -129,9 +118,8 @@ def training_inputs(params: Params) -> tuple:
 
 def curriculum_generator(params: Params, curriculum: str):
     """The route generator of a generated curriculum (never a holdout route), else None."""
-    if curriculum not in params.generated:
-        return None
-    return route_generator(params.generated[curriculum], (params.evaluate.holdout.paths, params.evaluate.holdout.seed))
+    generate = params.curriculum(curriculum).generate
+    return None if generate is None else route_generator(generate, params.evaluate.holdout)
 
 
 def replay_buffer_bytes(params: Params, curriculum: str) -> int:
@@ -297,7 +285,8 @@ def train(curriculum: str, progress=None) -> Path:
     use_torch_threads()
     settings = params.algos[params.algo].for_curriculum(curriculum)
     steps = settings.steps[curriculum]
-    languages = params.curricula[curriculum]
+    course = params.curriculum(curriculum)
+    languages = course.languages
     training = params.training
     gamma = discount(params.algo, settings)
     warmup, cloning, guidance = training_inputs(params)
@@ -310,17 +299,8 @@ def train(curriculum: str, progress=None) -> Path:
             shutil.rmtree(folder)
     out.mkdir(parents=True)
 
-    shaping = Shaping(
-        training.shaping,
-        training.landing_shaping,
-        training.touchdown_shaping,
-        gamma,
-        training.shaping_form,
-        training.step_penalty,
-        training.off_path_penalty,
-        training.corner_shaping,
-    )
-    away_start = params.away_starts.get(curriculum, 0.0)
+    shaping = Shaping.from_params(training, gamma)
+    away_start = course.away_start
     # Everything that defines the run: a checkpoint of another run is not resumed.
     run = {
         "algo": params.algo,
@@ -339,7 +319,7 @@ def train(curriculum: str, progress=None) -> Path:
         **({"away_start": away_start} if away_start else {}),
         **({"pilot_warmup": asdict(warmup)} if warmup else {}),
         **({"pilot_cloning": asdict(cloning)} if cloning else {}),
-        "generated": asdict(params.generated[curriculum]) if generator else None,
+        "generated": asdict(course.generate) if generator else None,
         # workers recorded only when more than 1, as above (a run with other workers is another run);
         # the hyperparameters as this curriculum trains with them (its ``per_curriculum`` resolved).
         "settings": json.loads(json.dumps({k: v for k, v in asdict(settings).items() if (k, v) not in UNRECORDED})),

@@ -171,6 +171,10 @@ def test_metrics_and_plots_are_wired(project):
     assert not plots.get("errors"), plots.get("errors")  # every declared plot file is there
     assert "loss.tsv" in json.dumps(plots["data"]["encoder loss (paper Figure 6)"])
     assert not any("diagnostics" in name for name in plots["data"])  # SB3's own: asked for by path
+    dvc("plots", "show", "-o", "plots-page", cwd=project)
+    page = (project / "plots-page" / "index.html").read_text(encoding="utf-8")
+    assert "vegaEmbed" in page and not re.search(r"<script[^>]+src=", page)  # Vega inlined: renders offline
+    shutil.rmtree(project / "plots-page")
     diagnostics = "reports/training/telugu/diagnostics/plots/metrics"
     asked = json.loads(dvc("plots", "show", "--json", diagnostics, cwd=project))
     assert f"{diagnostics}/train/critic_loss.tsv" in asked["data"]

@@ -66,7 +66,7 @@ def snapshot(folder: Path) -> dict[str, str]:
 # --- 1. A stopped stage stops all of its processes and writes nothing afterwards -------------------
 
 
-@pytest.mark.parametrize("stop", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("stop", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_a_stopped_training_stage_leaves_no_process_behind_and_writes_nothing_after(
     stop, default_params_document, encoder_dir, tmp_path
 ):

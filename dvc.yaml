@@ -33,7 +33,8 @@ stages:
       - collect.boundary_margin
       - collect.routes
     outs:
-      - data/raw
+      - data/raw:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   pairs:
     cmd: python -m pipeline.stages.pairs
@@ -59,7 +60,8 @@ stages:
       - pairs.per_language
       - pairs.split
     outs:
-      - data/pairs
+      - data/pairs:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   data_report:
     cmd: python -m pipeline.stages.data_report
@@ -87,6 +89,7 @@ stages:
     outs:
       - reports/data:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   train_encoders:
     cmd: python -m pipeline.stages.train_encoders
@@ -119,9 +122,11 @@ stages:
       - encoders.margin
       - encoders.patience
     outs:
-      - models/encoders
+      - models/encoders:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
       - reports/encoders:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   embedding_report:
     cmd: python -m pipeline.stages.embedding_report
@@ -153,6 +158,7 @@ stages:
     outs:
       - reports/embeddings:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   # One stage for the three curricula: they train at once, one process each (on two cores, 3 in
   # about the wall time of 1.5 one after the other); `dvc repro` runs one stage at a time.
@@ -202,15 +208,21 @@ stages:
       - evaluate.holdout.seed
       - ${algo}   # the selected algorithm's section only: `-S ppo.n_envs=8` leaves SAC agents up to date
     outs:
-      - models/agents/telugu
-      - models/agents/multi
-      - models/agents/generated
+      - models/agents/telugu:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+      - models/agents/multi:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+      - models/agents/generated:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
       - reports/training/telugu:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
       - reports/training/multi:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
       - reports/training/generated:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   evaluate:
     matrix:
@@ -258,7 +270,9 @@ stages:
     outs:
       - reports/eval/${item.curriculum}:
           cache: false
-      - data/eval/${item.curriculum}
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+      - data/eval/${item.curriculum}:
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
   report:
     cmd: python -m pipeline.stages.report
@@ -316,8 +330,10 @@ stages:
     outs:
       - reports/README.md:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
       - reports/figures:
           cache: false
+          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
 
 metrics:
   # The headline first: `dvc metrics show reports/eval/*/success.json reports/eval/*/faithful.json`

@@ -13,10 +13,11 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import psutil
 import pytest
 import yaml
-from conftest import ROOT, tiny_document
+from conftest import ROOT, policy_parameters, tiny_document
 from PIL import Image
 from test_agents import quick, train_with_checkpoints
 from test_shipped import tiny_agent
@@ -203,11 +204,16 @@ def test_a_checkpoint_whose_files_were_replaced_is_not_unpickled(params, guidanc
 
 
 def test_two_trainings_of_the_same_run_share_a_checkpoint_folder(default_params_document, encoder_dir, tmp_path):
+    """The second, started while the first holds the run's lock, waits for it; then it restores what
+    the first finished, or, if the first's stage removed that first, trains the run itself: the same
+    agent either way, and neither corrupts the other's checkpoints."""
     document = tiny_document(default_params_document)
+    document[document["algo"]]["steps"]["telugu"] = 1500  # long enough for the second to arrive meanwhile
     shared = tmp_path / "checkpoints"
     folders = [project(tmp_path / name, document, encoder_dir) for name in ("one", "two")]
-    runs = [
-        subprocess.Popen(
+
+    def start(folder: Path) -> subprocess.Popen:
+        return subprocess.Popen(
             [PYTHON, "-m", "pipeline.stages.train_agent", "telugu"],
             cwd=folder,
             env=stage_env(**{CHECKPOINTS_VARIABLE: str(shared)}),
@@ -215,13 +221,18 @@ def test_two_trainings_of_the_same_run_share_a_checkpoint_folder(default_params_
             stderr=subprocess.PIPE,
             text=True,
         )
-        for folder in folders
-    ]
-    errors = [run.communicate(timeout=600)[1] for run in runs]
+
+    first = start(folders[0])
+    deadline = time.monotonic() + 300
+    while not list(shared.glob("*/step-*")) and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)  # until the first is training, its run's lock held
+    runs = [first, start(folders[1])]
+    errors = [run.communicate(timeout=900)[1] for run in runs]
     assert [run.returncode for run in runs] == [0, 0], errors
-    one, two = (folder / outputs.AGENTS / "telugu" / MODEL_FILE for folder in folders)
-    assert one.read_bytes() == two.read_bytes()
-    assert any("waiting for another training of the same run" in e for e in errors)
+    agents = [load_agent(folder / outputs.AGENTS / "telugu", encoder_dir)[0] for folder in folders]
+    for mine, theirs in zip(*map(policy_parameters, agents), strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+    assert "waiting for another training of the same run" in errors[1]
 
 
 # --- 4. A stage that fails half way leaves its previous outputs as they were -----------------------

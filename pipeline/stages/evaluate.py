@@ -25,7 +25,6 @@ import json
 import multiprocessing
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 
 import gymnasium as gym
 
@@ -112,9 +111,10 @@ def main(argv: list[str] | None = None) -> None:
     workers = min(len(jobs), os.cpu_count() or 1)
     if workers > 1:
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(workers, context, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
-            flights = pool.map(fly_condition, [curriculum] * len(jobs), *zip(*jobs, strict=True))
-            flown = dict(zip(jobs, flights, strict=True))
+        # A Pool, not an executor: leaving the block terminates its processes at once, stopped or not.
+        with context.Pool(workers, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
+            flights = pool.starmap(fly_condition, [(curriculum, *job) for job in jobs], chunksize=1)
+        flown = dict(zip(jobs, flights, strict=True))
     else:
         flown = {job: fly_condition(curriculum, *job) for job in jobs}
     with outputs.replacing(outputs.EVAL_REPORT / curriculum, outputs.EVAL_EPISODES / curriculum) as (report, data):
@@ -137,8 +137,7 @@ def write_outputs(report, data, flown, conditions, curriculum, record, suites, l
     for condition, group in frame.groupby("condition", sort=False):
         summaries[condition] = suite_metrics(group, paper if condition == AGENT else None)
         write_json(metrics_file(curriculum, condition, report), summaries[condition])
-    for rate, file in HEADLINE_FILES.items():  # the headline alone: `dvc metrics show` of them fits a terminal
-        write_json(report / file, {name: entry[rate] for name, entry in summaries[AGENT].items()})
+    write_headline(report, summaries[AGENT])
 
     rows = per_path(frame[frame.condition == AGENT]).drop(columns="condition")
     for condition in (PILOT, *ABLATIONS):
@@ -154,6 +153,13 @@ def write_outputs(report, data, flown, conditions, curriculum, record, suites, l
     rows.insert(0, "label", [f"{s} {n}" for s, n in zip(rows.suite, rows.path_number, strict=True)])
     rows.to_csv(report / "paths.csv", index=False)
     return summaries
+
+
+def write_headline(report, agent_summary: dict) -> None:
+    """The agent's success and faithful success per suite, each alone in a small metrics file of
+    folder ``report`` (:data:`HEADLINE_FILES`): `dvc metrics show` of them fits a terminal."""
+    for rate, file in HEADLINE_FILES.items():
+        write_json(report / file, {name: entry[rate] for name, entry in agent_summary.items()})
 
 
 def print_summaries(summaries: dict, suites: dict, curriculum: str, algo: str) -> None:

@@ -48,6 +48,12 @@ def stage_env(**extra: str) -> dict:
     return {**os.environ, "PATH": f"{Path(PYTHON).parent}{os.pathsep}{os.environ['PATH']}", **extra}
 
 
+def run_stage(folder: Path, stage: str, *args: str) -> subprocess.CompletedProcess:
+    """A stage's command run to its end in project ``folder``."""
+    command = [PYTHON, "-m", f"pipeline.stages.{stage}", *args]
+    return subprocess.run(command, cwd=folder, env=stage_env(), capture_output=True, text=True)
+
+
 def project(folder: Path, document: dict, encoder_dir: Path) -> Path:
     """A project folder with ``document`` as params.yaml and the untrained encoders in models/encoders."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -142,13 +148,7 @@ def test_a_stage_given_damaged_inputs_ends_on_one_line(default_params_document, 
     folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
     weights = folder / outputs.ENCODERS / "weights.pt"
     weights.write_bytes(weights.read_bytes()[:300])
-    result = subprocess.run(
-        [PYTHON, "-m", "pipeline.stages.train_agent", "telugu"],
-        cwd=folder,
-        env=stage_env(),
-        capture_output=True,
-        text=True,
-    )
+    result = run_stage(folder, "train_agent", "telugu")
     assert result.returncode == 2
     assert result.stderr.startswith("train_agent: error:") and len(result.stderr.strip().splitlines()) == 1
     assert "weights.pt" in result.stderr and "train_encoders" in result.stderr
@@ -164,13 +164,7 @@ def test_evaluate_given_a_damaged_model_fails_on_one_line_and_keeps_its_previous
     previous = folder / outputs.EVAL_REPORT / "telugu" / "metrics.json"
     previous.parent.mkdir(parents=True)
     previous.write_text('{"seen": {}}')
-    result = subprocess.run(
-        [PYTHON, "-m", "pipeline.stages.evaluate", "telugu"],
-        cwd=folder,
-        env=stage_env(),
-        capture_output=True,
-        text=True,
-    )
+    result = run_stage(folder, "evaluate", "telugu")
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
     assert result.stderr.startswith("evaluate: error:") and "model.zip is damaged or was replaced" in result.stderr
     assert snapshot(previous.parent) == {"metrics.json": hashlib.md5(b'{"seen": {}}').hexdigest()}

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from pipeline.lexicon import InstructionError
+from pipeline.lexicon import InstructionError, default_lexicon
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -92,8 +92,6 @@ def _gif_problem(gif: Path) -> str | None:
 
 
 def _fly(args: argparse.Namespace) -> int:
-    from pipeline.lexicon import default_lexicon
-
     path = default_lexicon().parse(args.instruction)  # a bad instruction fails before any loading
     if args.gif is not None:
         problem = _gif_problem(args.gif)
@@ -153,7 +151,6 @@ def _fly(args: argparse.Namespace) -> int:
 
 
 def _phrases(args: argparse.Namespace) -> int:
-    from pipeline.lexicon import default_lexicon
     from pipeline.regions import REGIONS
 
     lexicon = default_lexicon()
@@ -435,7 +432,8 @@ def main(argv: list[str] | None = None) -> int:
     fly.set_defaults(run=_fly)
 
     phrases = commands.add_parser("phrases", help="list the region phrases an instruction may use")
-    phrases.add_argument("language", nargs="?", help="one language code (en, te, ta, ml); default: all")
+    languages = ", ".join(default_lexicon().languages)
+    phrases.add_argument("language", nargs="?", help=f"one language code ({languages}); default: all")
     phrases.set_defaults(run=_phrases)
 
     off_path = commands.add_parser(

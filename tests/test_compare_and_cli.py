@@ -570,3 +570,16 @@ def test_compare_encoders_tables_encoder_only_runs_with_retrieval_per_language(t
     file.write_text(json.dumps([{"rev": "main", "data": {"params": {}}}]))
     assert main(["compare", "--input", str(file), "--encoders"]) == 2
     assert "dvc exp run embedding_report" in capsys.readouterr().err
+
+
+def test_phrases_offers_every_language_of_the_lexicon(capsys):
+    """A language is data: the help and the table come from the lexicon, Kannada included."""
+    from pipeline.lexicon import default_lexicon
+
+    lexicon = default_lexicon()
+    with pytest.raises(SystemExit):
+        main(["phrases", "--help"])
+    assert f"({', '.join(lexicon.languages)})" in " ".join(capsys.readouterr().out.split())
+    assert main(["phrases", "kn"]) == 0
+    table = capsys.readouterr().out
+    assert "Kannada (kn)" in table and lexicon.phrase("top center", "kn") in table

@@ -399,6 +399,11 @@ def _percent_cell(entry: dict | None) -> str:
     return _interval_cell(entry, ".0%")
 
 
+def _estimate_cell(entry: dict | None, key: str = "mean", spec: str = ".0%") -> str:
+    """``key`` (``mean`` or ``iqm``) of a :func:`stratified_estimates` entry with its interval; "–" for none."""
+    return "–" if entry is None else _value_cell(entry[key], entry[f"{key}_ci95"], spec)
+
+
 def summary_markdown(summary: dict) -> str:
     """The headline table of ``reports/summary.json``: per algorithm, curriculum and suite, success,
     faithful success (first: the headline measure), success and reward over seeds, the success of
@@ -544,6 +549,12 @@ def comparison_markdown(document) -> str:
 PER_PATH_RATES = {"faithful_rate": "faithful", "success_rate": "success"}  # faithful first: the headline
 PER_PATH_REWARDS = {"reward": "reward", "reward_strict": "reward_strict"}  # the paper reading, the strict one
 PATHS_FILE = "paths.csv"
+PER_PATH_CHECKS = {  # paths.csv's column of each ablation and baseline rate -> its column in checks_table
+    **{f"{a}_success_rate": f"{a} success" for a in ABLATIONS},
+    "text_swapped_went_to_shown_rate": "text_swapped went to the region shown",
+    **{f"{b}_success_rate": f"{b} success" for b in BASELINES},
+    f"{TOUR_BASELINE}_faithful_rate": f"{TOUR_BASELINE} faithful",
+}
 PER_PATH_MEASURES = {  # paths.csv's column of each measure that the per-path tables show over runs
     "reward": "reward",
     "reward_strict": "reward_strict",
@@ -696,12 +707,18 @@ def per_path_summary(runs: dict[str, Path]) -> dict:
 
 def _stratified_entry(matrix: dict[str, pd.DataFrame]) -> dict:
     """A suite's rows of ``paths.csv`` per run -> its number of paths and :func:`stratified_estimates`
-    of each rate, and of each reading of the reward where the rows have it."""
+    of each rate, and of each reading of the reward, where the rows have it; under ``checks``, the
+    same for each ablation and baseline rate (:data:`PER_PATH_CHECKS`)."""
     first = next(iter(matrix.values()))
+
+    def estimates(column: str) -> dict:
+        return stratified_estimates(np.stack([rows[column].to_numpy() for rows in matrix.values()]))
+
     entry: dict = {"paths": len(first)}
     for column, measure in {**PER_PATH_RATES, **PER_PATH_REWARDS}.items():
         if column in first:
-            entry[measure] = stratified_estimates(np.stack([rows[column].to_numpy() for rows in matrix.values()]))
+            entry[measure] = estimates(column)
+    entry["checks"] = {column: estimates(column) for column in PER_PATH_CHECKS if column in first}
     return entry
 
 
@@ -714,9 +731,6 @@ def per_path_table(summary: dict) -> str:
     """The suites of :func:`per_path_summary`, one row each: faithful success and success, mean and
     IQM, each with its 95% stratified-bootstrap interval over runs and paths; both readings of the
     reward (mean and interval); the same-start share of parted pairs; each run's faithful success."""
-
-    def cell(entry: dict | None, key: str, spec: str = ".0%") -> str:
-        return "–" if entry is None else _value_cell(entry[key], entry[f"{key}_ci95"], spec)
 
     lines = [
         f"Runs: {', '.join(summary['runs'])}. Per path, each run's rate over its episodes; mean and interquartile "
@@ -732,12 +746,35 @@ def per_path_table(summary: dict) -> str:
     for curriculum, suites in _curricula(summary).items():
         for name, entry in suites.items():
             faithful, success, parted = entry["faithful"], entry["success"], entry.get("same_start_parted")
+            rewards = [_estimate_cell(entry.get(key), spec=".1f") for key in PER_PATH_REWARDS.values()]
             lines.append(
-                f"| {curriculum} | {name} | {entry['paths']} | {cell(faithful, 'mean')} | {cell(faithful, 'iqm')} | "
-                f"{cell(success, 'mean')} | {cell(success, 'iqm')} | {cell(entry.get('reward'), 'mean', '.1f')} | "
-                f"{cell(entry.get('reward_strict'), 'mean', '.1f')} | {_percent_cell(parted)} | "
+                f"| {curriculum} | {name} | {entry['paths']} | {_estimate_cell(faithful)} | "
+                f"{_estimate_cell(faithful, 'iqm')} | {_estimate_cell(success)} | {_estimate_cell(success, 'iqm')} | "
+                f"{' | '.join(rewards)} | {_percent_cell(parted)} | "
                 + ", ".join(f"{v:.0%}" for v in faithful["per_seed"])
                 + " |"
+            )
+    return "\n".join(lines)
+
+
+def checks_table(summary: dict) -> str:
+    """The ablations and baselines of :func:`per_path_summary`, one row a suite: each one's rate, mean
+    over runs and paths with its 95% stratified-bootstrap interval, beside the agent's faithful success
+    and success ("–" where the runs have no such column)."""
+    columns = list(PER_PATH_CHECKS)
+    lines = [
+        "Ablations and baselines: each one's rate per path and run, mean over runs and paths [95% stratified-"
+        "bootstrap interval], flown from the agent's episode seeds.",
+        "",
+        "| curriculum | suite | paths | faithful | success | " + " | ".join(PER_PATH_CHECKS.values()) + " |",
+        "|---|---|---:|---:|---:|" + "---:|" * len(columns),
+    ]
+    for curriculum, suites in _curricula(summary).items():
+        for name, entry in suites.items():
+            checks = entry.get("checks", {})
+            cells = [entry["faithful"], entry["success"], *(checks.get(column) for column in columns)]
+            lines.append(
+                f"| {curriculum} | {name} | {entry['paths']} | " + " | ".join(map(_estimate_cell, cells)) + " |"
             )
     return "\n".join(lines)
 
@@ -773,8 +810,8 @@ def paper_tables(summary: dict) -> str:
 
 
 def per_path_markdown(summary: dict) -> str:
-    """:func:`per_path_table`, then :func:`paper_tables`."""
-    return per_path_table(summary) + "\n\n" + paper_tables(summary)
+    """:func:`per_path_table`, :func:`checks_table`, then :func:`paper_tables`."""
+    return per_path_table(summary) + "\n\n" + checks_table(summary) + "\n\n" + paper_tables(summary)
 
 
 @dataclass(frozen=True)

@@ -480,6 +480,31 @@ def test_compare_per_path_counts_the_machines_and_the_same_start_partings(tmp_pa
     assert "| telugu | holdout_sides | 2 | 25% [25%, 25%] |" in out
 
 
+def test_compare_per_path_puts_the_ablations_and_baselines_over_runs_and_paths(tmp_path, capsys):
+    import pandas as pd
+
+    from pipeline.compare import PER_PATH_CHECKS
+
+    folders = []
+    for label, zeroed in (("seed5", [0.0, 0.2]), ("seed6", [0.0, 0.4])):
+        folder = paths_folder(tmp_path, label, [1.0, 0.5])
+        rows = pd.read_csv(folder / "telugu" / "paths.csv")
+        rows["text_zeroed_success_rate"] = zeroed
+        rows["tour_faithful_rate"] = 0.0
+        rows.to_csv(folder / "telugu" / "paths.csv", index=False)
+        folders.append(str(folder))
+    assert main(["compare", "--per-path", *folders]) == 0
+    out = capsys.readouterr().out
+    header = "| curriculum | suite | paths | faithful | success | " + " | ".join(PER_PATH_CHECKS.values()) + " |"
+    assert header in out
+    row = out.split(header)[1].splitlines()[2]  # after the header and its rule
+    assert row.startswith("| telugu | holdout | 2 | 75% [")
+    cells = [cell.strip() for cell in row.strip("|").split("|")]
+    checks = dict(zip(PER_PATH_CHECKS.values(), cells[5:], strict=True))
+    assert checks["text_zeroed success"].startswith("15% [") and checks["tour faithful"] == "0% [0%, 0%]"
+    assert checks["pilot success"] == "–"  # a column these runs do not have
+
+
 def test_compare_per_path_lays_a_paper_suite_out_as_the_papers_table(tmp_path, capsys):
     import pandas as pd
 

@@ -15,6 +15,7 @@ from pipeline.compare import (
     EMBEDDING_METRICS,
     CompareError,
     averages_markdown,
+    checks_table,
     comparison_markdown,
     confirmation_params,
     confirmation_targets,
@@ -241,6 +242,7 @@ def test_the_confirmation_page_quotes_the_committed_seeds():
     summary = per_path_summary(confirmation_folders())
     expected = per_path_table(summary) + "\n\n" + targets_markdown(summary, confirmation_targets(PARAMS.curricula))
     assert readme_block("confirmation", CONFIRMATION_PAGE) == expected.strip()
+    assert readme_block("confirmation-checks", CONFIRMATION_PAGE) == checks_table(summary)
     assert readme_block("confirmation-paper", CONFIRMATION_PAGE) == paper_tables(summary)
     assert readme_block("confirmation-encoders", CONFIRMATION_PAGE) == encoders_markdown(read(CONFIRMATION_FILE))
 

@@ -193,9 +193,13 @@ def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it()
         assert list(summary["sac"][curriculum]) == [SEEN, *PARAMS.evaluate.suites[curriculum], HOLDOUT]
         for entry in summary["sac"][curriculum].values():
             assert entry["seeds"] == seeds, "every curriculum and suite over the same seeds"
-    # A result is five seeds: until the defaults have them, the headline says how many it has.
-    heading = re.search(r"^### Headline: (.*)$", (ROOT / "README.md").read_text(encoding="utf-8"), re.M).group(1)
-    assert len(seeds) >= 5 or heading.endswith(f"(seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} so far)")
+    # A result is five seeds: until the defaults have them, the table's heading says how many it has,
+    # and it is the headline only until the confirmation run is.
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    heading = re.findall(r"^### (.*)$", readme[: readme.index("<!-- summary -->")], re.M)[-1]
+    so_far = f"(seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} so far)"
+    assert len(seeds) >= 5 or heading.endswith(so_far), heading
+    assert heading.startswith("Development") if "<!-- confirmation -->" in readme else heading.startswith("Headline")
 
 
 CONFIRMATION_FILE = "reports/confirmation.json"  # `dvc exp show --json` of the confirmation run's seeds
@@ -254,7 +258,10 @@ def test_the_readme_headline_is_the_confirmation_run_once_all_its_seeds_are_in()
         assert "<!-- confirmation -->" not in readme, "the headline waits for every confirmation seed"
         assert CONFIRMATION_PAGE.removeprefix("docs/") in readme or CONFIRMATION_PAGE in readme
         return
-    assert readme_block("confirmation") == readme_block("confirmation", CONFIRMATION_PAGE)
+    for block in ("confirmation", "confirmation-checks"):
+        assert readme_block(block) == readme_block(block, CONFIRMATION_PAGE), block
+    heading = re.findall(r"^### (.*)$", readme[: readme.index("<!-- confirmation -->")], re.M)[-1]
+    assert heading.startswith("Headline") and "seeds 5-9" in heading, heading
 
 
 def test_a_confirmation_seed_is_one_of_the_protocols(default_params_document):

@@ -213,6 +213,29 @@ def confirmation_params(defaults: dict, seed: int) -> dict:
     return {**defaults, "seed": seed, "evaluate": evaluate}
 
 
+PAPER_PROTOCOL_SEED = 5  # one run: a confirmation seed, on the confirmation holdout
+PAPER_PROTOCOL_GENERATED_STEPS = 10_000  # away_start is not the generated curriculum's: its row is seed 5's
+
+
+def paper_protocol_params(defaults: dict) -> dict:
+    """The params of the paper-protocol run: :func:`confirmation_params` of seed 5 with every paper
+    curriculum (one that trains the paper's routes, not drawn ones) starting each episode at top
+    center (``away_start: 0``), so that no leg of an unseen path is ever practised; the generated
+    curriculum, which ``away_start`` does not touch and whose row is the confirmation run's, trained
+    for a token number of steps."""
+    params = confirmation_params(defaults, PAPER_PROTOCOL_SEED)
+    curricula = {
+        name: curriculum if "generate" in curriculum else {**curriculum, "away_start": 0}
+        for name, curriculum in defaults["curricula"].items()
+    }
+    algo = defaults["algo"]
+    steps = {
+        **defaults[algo]["steps"],
+        **{n: PAPER_PROTOCOL_GENERATED_STEPS for n, c in curricula.items() if "generate" in c},
+    }
+    return {**params, "curricula": curricula, algo: {**defaults[algo], "steps": steps}}
+
+
 def _by_seed(document, condition: str = AGENT) -> tuple[dict[str, dict[int, dict[str, dict]]], list[str]]:
     """Algorithm -> seed -> curriculum -> suite metrics, and the runs left out (by name).
 

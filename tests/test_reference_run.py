@@ -21,6 +21,7 @@ from pipeline.compare import (
     confirmation_targets,
     encoders_markdown,
     evaluated_runs,
+    paper_protocol_params,
     paper_tables,
     per_path_summary,
     per_path_table,
@@ -271,6 +272,33 @@ def test_a_confirmation_seed_is_one_of_the_protocols(default_params_document):
     assert default_params_document["evaluate"]["holdout"]["seed"] == 2024  # the development holdout, untouched
     assert params["seed"] == 5 and params["evaluate"]["holdout"]["seed"] == 33429
     assert params["evaluate"]["holdout"]["paths"] == PARAMS.evaluate.holdout.paths  # the rest as committed
+
+
+PAPER_PROTOCOL_FILE = "reports/paper_protocol.json"  # `dvc exp show --json` of the paper-protocol run
+
+
+def test_the_paper_protocol_starts_every_paper_curriculum_at_top_center(default_params_document):
+    params = paper_protocol_params(default_params_document)
+    assert params["seed"] == 5 and params["evaluate"] == confirmation_params(default_params_document, 5)["evaluate"]
+    for name, curriculum in params["curricula"].items():
+        committed = default_params_document["curricula"][name]
+        if "generate" in committed:  # away_start is not its: it stays, trained for a token number of steps
+            assert curriculum == committed
+            assert params["sac"]["steps"][name] < default_params_document["sac"]["steps"][name]
+        else:
+            assert curriculum == {**committed, "away_start": 0} and committed["away_start"] > 0
+            assert params["sac"]["steps"][name] == default_params_document["sac"]["steps"][name]
+    assert default_params_document["curricula"]["telugu"]["away_start"] == 0.5  # the defaults, untouched
+
+
+def test_the_paper_protocol_run_is_its_params(default_params_document):
+    file = ROOT / PAPER_PROTOCOL_FILE
+    if not file.exists():
+        pytest.skip(f"{PAPER_PROTOCOL_FILE}: the paper-protocol run is still to be made")
+    runs = evaluated_runs(read(PAPER_PROTOCOL_FILE))
+    assert len(runs) == 1, [name for name, _, _ in runs]
+    (name, _, params), expected = runs[0], trained_with(paper_protocol_params(default_params_document))
+    assert trained_with(params) == expected, f"{name} is not the paper protocol on the committed defaults"
 
 
 EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments

@@ -30,7 +30,7 @@ def test_the_pilot_flies_every_path_of_the_paper():
 
 def test_the_pilot_flies_through_bottom_left_and_bottom_right():
     """The lowered side terrain (``pipeline.env.SIDE_TERRAIN_TOP``) leaves room to enter and leave
-    them, by every kind of leg (README: the pilot's numbers over 20 seeds)."""
+    them, by every kind of leg (docs/pipeline.md and the README: the pilot's numbers over 20 seeds)."""
     env = gym.make("GuidedLunarLander-v0")
     lexicon = default_lexicon()
     results = [

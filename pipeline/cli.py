@@ -288,10 +288,20 @@ def _compare(args: argparse.Namespace) -> int:
         summary_document,
         summary_markdown,
         targets_markdown,
+        zero_shot_summary,
+        zero_shot_table,
     )
     from pipeline.params import load_params
 
     try:
+        if args.zero_shot and not args.per_path:
+            raise CompareError("--zero-shot reads the runs' reports/eval folders: give them with --per-path")
+        if args.per_path and args.zero_shot:
+            summary = zero_shot_summary({folder: Path(folder) for folder in args.per_path}, args.zero_shot)
+            if args.summary is not None:
+                _write_json(args.summary, summary, indent=2)
+            print(zero_shot_table(summary))
+            return 0
         if args.per_path:
             summary = per_path_summary({folder: Path(folder) for folder in args.per_path})
             if args.summary is not None:
@@ -512,6 +522,12 @@ def main(argv: list[str] | None = None) -> int:
         "--targets",
         action="store_true",
         help="with --per-path: the confirmation run's targets (every region; the paper's SAC reward) beside the means",
+    )
+    compare.add_argument(
+        "--zero-shot",
+        metavar="LANGUAGE",
+        help="with --per-path: the suites written in LANGUAGE (a lexicon code, such as kn), which the agent never "
+        "trained on, beside the same routes in its own languages, and the ratio of the two",
     )
     compare.add_argument(
         "--averages", action="store_true", help="one table of the suites' averages instead of one per suite"

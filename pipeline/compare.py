@@ -22,12 +22,12 @@ import pandas as pd
 from scipy.stats import bootstrap, trim_mean
 
 from pipeline.errors import PipelineError
-from pipeline.evaluation import ABLATIONS_DIR, AGENT, BASELINES, HOLDOUT_PARTS, TOUR_BASELINE, title
+from pipeline.evaluation import ABLATIONS_DIR, AGENT, BASELINES, HOLDOUT_PARTS, TOUR_BASELINE, title, wilson_interval
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
 from pipeline.policies import ABLATIONS
 from pipeline.stages.evaluate import MACHINE_FILE, SAME_START_FILE
-from pipeline.suites import HOLDOUT, SEEN, paper_average, seen_suite, suite, suite_names
+from pipeline.suites import HOLDOUT, SEEN, paper_average, seen_suite, suite, suite_languages, suite_names
 
 METRICS_PREFIX = "reports/eval/"
 # The confirmation run (docs/evaluation.md, "Protocol"): seeds and a holdout that no default was chosen on.
@@ -673,10 +673,8 @@ def machines_line(machines: dict[str, str | None]) -> str:
     return "Trained on: " + "; ".join(parts) + "."
 
 
-def per_path_summary(runs: dict[str, Path]) -> dict:
-    """Per curriculum and suite, :func:`stratified_estimates` of the agent's faithful success and
-    success per path (``paths.csv``) over ``runs`` (a label, such as ``"seed 5"``, -> a run's
-    ``reports/eval`` folder, or a copy of it). Every run must have flown the same paths."""
+def _paths_tables(runs: dict[str, Path]) -> dict[str, dict[str, pd.DataFrame]]:
+    """Curriculum -> run label -> its ``paths.csv``, for every curriculum that each run flew."""
     if not runs:
         raise CompareError("no runs given: name the reports/eval folders of the seeds")
     tables: dict[str, dict[str, pd.DataFrame]] = {}
@@ -686,14 +684,22 @@ def per_path_summary(runs: dict[str, Path]) -> dict:
             raise CompareError(f"{folder} has no <curriculum>/{PATHS_FILE}: give a run's reports/eval folder")
         for file in found:
             tables.setdefault(file.parent.name, {})[label] = pd.read_csv(file)
-    summary: dict = {
-        "runs": list(runs),
-        "machines": {label: _trained_on(Path(folder)) for label, folder in runs.items()},
-    }
     for curriculum, by_run in tables.items():
         missing = [label for label in runs if label not in by_run]
         if missing:
             raise CompareError(f"{curriculum}: no {PATHS_FILE} in {', '.join(missing)}")
+    return tables
+
+
+def per_path_summary(runs: dict[str, Path]) -> dict:
+    """Per curriculum and suite, :func:`stratified_estimates` of the agent's faithful success and
+    success per path (``paths.csv``) over ``runs`` (a label, such as ``"seed 5"``, -> a run's
+    ``reports/eval`` folder, or a copy of it). Every run must have flown the same paths."""
+    summary: dict = {
+        "runs": list(runs),
+        "machines": {label: _trained_on(Path(folder)) for label, folder in runs.items()},
+    }
+    for curriculum, by_run in _paths_tables(runs).items():
         summary[curriculum] = {}
         first = next(iter(by_run.values()))
         for name in first.suite.unique():
@@ -830,6 +836,114 @@ def paper_tables(summary: dict) -> str:
                     f"| {_percent_cell(row['faithful'])} | {_percent_cell(row['success'])} |"
                 )
     return "\n".join(lines).strip()
+
+
+ZERO_SHOT_TARGET = 0.9  # issue 50: on a language never trained, >= 90% of the agent's own rate on the same routes
+
+
+def _over_runs_and_paths(matrix: np.ndarray, episodes: np.ndarray) -> dict:
+    """A ``(runs, paths)`` matrix of per-path rates -> its mean and 95% interval: the stratified
+    bootstrap (:func:`stratified_estimates`) over several runs; over one run, the Wilson interval of
+    its pooled episodes (``episodes``, the same shape), since one run's paths give no spread of runs."""
+    if len(matrix) > 1:
+        estimates = stratified_estimates(matrix)
+        return {"mean": estimates["mean"], "ci95": estimates["mean_ci95"]}
+    successes = int(round(float((matrix * episodes).sum())))
+    trials = int(episodes.sum())
+    return {"mean": round(successes / trials, 4), "ci95": [round(v, 4) for v in wilson_interval(successes, trials)]}
+
+
+def _with_routes(table: pd.DataFrame, lexicon) -> pd.DataFrame:
+    """A ``paths.csv`` with each instruction's regions (``route``, whatever its languages) and which
+    time the suite names that route (``occurrence``: a suite may fly one route in two wordings)."""
+    table = table.assign(route=[", ".join(lexicon.parse(path).regions) for path in table.path])
+    return table.assign(occurrence=table.groupby(["suite", "route"]).cumcount())
+
+
+def _route_rows(table: pd.DataFrame, wanted: list[tuple[str, str, int]]) -> pd.DataFrame:
+    """The rows of a :func:`_with_routes` table for each (suite, route, occurrence) of ``wanted``, in order."""
+    key = pd.MultiIndex.from_frame(table[["suite", "route", "occurrence"]])
+    found = key.get_indexer(pd.MultiIndex.from_tuples(wanted))
+    if (found < 0).any():
+        suite_name, route, _ = wanted[int(np.argmax(found < 0))]
+        raise CompareError(f"a run never flew {route!r} in {suite_name}: the runs must fly the same paths")
+    return table.iloc[found]
+
+
+def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
+    """Per curriculum and per suite written partly or wholly in ``language`` (a lexicon code the
+    curriculum never trained on), faithful success and success on its paths beside the same routes
+    flown in the curriculum's own languages (the other suites' paths with the same regions), over
+    ``runs`` (label -> a run's ``reports/eval`` folder), and the ratio of the two means."""
+    lexicon = default_lexicon()
+    language = lexicon.check_languages([language])[0]
+    zero_shot_suites = [name for name in suite_names() if language in suite_languages(name)]
+    out: dict = {"runs": list(runs), "language": language, "curricula": {}}
+    for curriculum, by_run in _paths_tables(runs).items():
+        by_run = {label: _with_routes(table, lexicon) for label, table in by_run.items()}
+        first = next(iter(by_run.values()))
+        own = first[~first.suite.isin([*zero_shot_suites, HOLDOUT])]  # the routes in its own languages
+        for name in (n for n in zero_shot_suites if n in set(first.suite)):
+            flown = first[first.suite == name]
+            wanted, twins = [], []  # each path's row, and its route's row in the agent's own languages
+            for route, occurrence in zip(flown.route, flown.occurrence, strict=True):
+                same = own[own.route == route]
+                if same.empty:
+                    raise CompareError(
+                        f"{curriculum} {name}: no suite in its own languages flies {route!r}; fly one with "
+                        "that route too (evaluate.suites)"
+                    )
+                twin = same[same.occurrence == occurrence] if occurrence in set(same.occurrence) else same
+                wanted.append((name, route, occurrence))
+                twins.append(tuple(twin[["suite", "route", "occurrence"]].iloc[0]))
+            sides = {
+                "zero_shot": [_route_rows(t, wanted) for t in by_run.values()],
+                "own": [_route_rows(t, twins) for t in by_run.values()],
+            }
+            entry: dict = {"paths": len(wanted), "own_suites": list(dict.fromkeys(twin[0] for twin in twins))}
+            for column, measure in PER_PATH_RATES.items():
+                for side, parts in sides.items():
+                    matrix = np.stack([part[column].to_numpy(dtype=float) for part in parts])
+                    episodes = np.stack([part.episodes.to_numpy(dtype=float) for part in parts])
+                    entry[f"{measure}_{side}"] = _over_runs_and_paths(matrix, episodes)
+                own_mean, zero_shot = entry[f"{measure}_own"]["mean"], entry[f"{measure}_zero_shot"]["mean"]
+                entry[f"{measure}_ratio"] = None if own_mean == 0 else round(zero_shot / own_mean, 4)
+            out["curricula"].setdefault(curriculum, {})[name] = entry
+    if not out["curricula"]:
+        raise CompareError(
+            f"no run flew a suite in {language} ({', '.join(zero_shot_suites) or 'none has it'}): add it to "
+            "evaluate.suites, with the language in pairs.languages"
+        )
+    return out
+
+
+def zero_shot_table(summary: dict) -> str:
+    """:func:`zero_shot_summary` as a table: each zero-shot suite beside its routes in the curriculum's
+    own languages, and the ratio against :data:`ZERO_SHOT_TARGET`."""
+    runs = len(summary["runs"])
+    interval = "stratified bootstrap over runs and paths" if runs > 1 else "Wilson, over the run's episodes"
+    lines = [
+        f"Zero-shot in {summary['language']}: {runs} run{'s' if runs > 1 else ''} ({', '.join(summary['runs'])}); "
+        f"mean over paths [95% interval: {interval}]; the ratio of the means, against the target "
+        f">= {ZERO_SHOT_TARGET:.0%} of the agent's own.",
+        "",
+        "| curriculum | suite | paths | the same routes in | faithful | own faithful | ratio "
+        "| success | own success | ratio |",
+        "|---|---|---:|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for curriculum, suites in summary["curricula"].items():
+        for name, entry in suites.items():
+            cells = []
+            for measure in PER_PATH_RATES.values():
+                ratio = entry[f"{measure}_ratio"]
+                cells += [
+                    _interval_cell(entry[f"{measure}_zero_shot"], ".0%"),
+                    _interval_cell(entry[f"{measure}_own"], ".0%"),
+                    "–" if ratio is None else f"{ratio:.2f} ({'met' if ratio >= ZERO_SHOT_TARGET else 'not met'})",
+                ]
+            own_suites = ", ".join(entry["own_suites"])
+            lines.append(f"| {curriculum} | {name} | {entry['paths']} | {own_suites} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def per_path_markdown(summary: dict) -> str:

@@ -608,3 +608,50 @@ def test_phrases_offers_every_language_of_the_lexicon(capsys):
     assert main(["phrases", "kn"]) == 0
     table = capsys.readouterr().out
     assert "Kannada (kn)" in table and lexicon.phrase("top center", "kn") in table
+
+
+def test_compare_zero_shot_puts_a_language_never_trained_beside_the_same_routes_in_its_own(tmp_path, capsys):
+    import pandas as pd
+
+    from pipeline.evaluation import wilson_interval
+    from pipeline.suites import suite
+
+    own, kannada = suite("unseen_multi"), suite("unseen_kannada")
+    assert [e.path.regions for e in own] == [e.path.regions for e in kannada]  # the same routes
+    folders = []
+    for label, zero_shot in (("seed5", [1.0, 0.5, 1.0, 0.0, 1.0]), ("seed6", [0.9, 0.5, 1.0, 0.2, 1.0])):
+        folder = tmp_path / label / "multi"
+        folder.mkdir(parents=True)
+        rows = [
+            {"suite": name, "path": e.path.instruction, "faithful_rate": rate, "success_rate": 1.0, "episodes": 10}
+            for name, entries, rates in (("unseen_multi", own, [1.0] * 5), ("unseen_kannada", kannada, zero_shot))
+            for e, rate in zip(entries, rates, strict=True)
+        ]
+        pd.DataFrame(rows).iloc[::-1].to_csv(folder / "paths.csv", index=False)  # rows in any order
+        folders.append(str(folder.parent))
+    out_file = tmp_path / "zero_shot.json"
+    assert main(["compare", "--per-path", *folders, "--zero-shot", "kn", "--summary", str(out_file)]) == 0
+    entry = json.loads(out_file.read_text())["curricula"]["multi"]["unseen_kannada"]
+    assert entry["paths"] == 5 and entry["own_suites"] == ["unseen_multi"]
+    assert entry["faithful_zero_shot"]["mean"] == pytest.approx(0.71) and entry["faithful_own"]["mean"] == 1.0
+    assert entry["faithful_ratio"] == pytest.approx(0.71) and entry["success_ratio"] == 1.0
+    low, high = entry["faithful_zero_shot"]["ci95"]
+    assert low < 0.71 < high  # stratified over the two runs and the five paths
+    out = capsys.readouterr().out
+    assert "| multi | unseen_kannada | 5 | unseen_multi | 71% [" in out and "0.71 (not met)" in out
+    assert "1.00 (met)" in out
+    # One run: the interval is Wilson's over its 50 episodes (36 faithful).
+    assert main(["compare", "--per-path", folders[0], "--zero-shot", "kn", "--summary", str(out_file)]) == 0
+    one = json.loads(out_file.read_text())["curricula"]["multi"]["unseen_kannada"]["faithful_zero_shot"]
+    assert one["mean"] == 0.7 and one["ci95"] == [pytest.approx(v, abs=1e-4) for v in wilson_interval(35, 50)]
+    assert "Wilson" in capsys.readouterr().out
+    # A run that flew no suite in the language, an unknown language, and the flag alone: clear errors.
+    plain = tmp_path / "plain" / "multi"
+    plain.mkdir(parents=True)
+    pd.read_csv(tmp_path / "seed5" / "multi" / "paths.csv").query("suite == 'unseen_multi'").to_csv(plain / "paths.csv")
+    assert main(["compare", "--per-path", str(plain.parent), "--zero-shot", "kn"]) == 2
+    assert "evaluate.suites" in capsys.readouterr().err
+    assert main(["compare", "--per-path", folders[0], "--zero-shot", "xx"]) == 2
+    assert "kn" in capsys.readouterr().err
+    assert main(["compare", "--zero-shot", "kn"]) == 2
+    assert "--per-path" in capsys.readouterr().err

@@ -26,7 +26,7 @@ from pipeline.evaluation import ABLATIONS_DIR, AGENT, BASELINES, HOLDOUT_PARTS, 
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
 from pipeline.policies import ABLATIONS
-from pipeline.stages.evaluate import MACHINE_FILE, SAME_START_FILE
+from pipeline.stages.evaluate import MACHINE_FILE, PARTS_FILE, SAME_START_FILE
 from pipeline.suites import HOLDOUT, SEEN, paper_average, seen_suite, suite, suite_languages, suite_names
 
 METRICS_PREFIX = "reports/eval/"
@@ -783,6 +783,71 @@ def per_path_table(summary: dict) -> str:
                 + ", ".join(f"{v:.0%}" for v in faithful["per_seed"])
                 + " |"
             )
+    return "\n".join(lines)
+
+
+HEADLINE_CHECKS = {  # checks_table's columns the headline keeps: is the text what the agent flies by?
+    "text_swapped_went_to_shown_rate": "shown another region's phrase: went there",
+    f"{TOUR_BASELINE}_faithful_rate": "text-blind tour: faithful",
+    "pilot_success_rate": "scripted pilot: success",
+}
+
+
+def headline_table(summary: dict) -> str:
+    """The README's headline: per curriculum and suite of :func:`per_path_summary`, faithful success,
+    success and the reward's paper reading (mean over runs and paths, 95% stratified-bootstrap
+    interval), and three of :func:`checks_table`'s columns; the rest on the results page."""
+    lines = [
+        f"{machines_line(summary['machines'])} Mean over {len(summary['runs'])} runs and the paths [95% stratified-"
+        "bootstrap interval].",
+        "",
+        "| curriculum | suite | paths | faithful | success | reward | " + " | ".join(HEADLINE_CHECKS.values()) + " |",
+        "|---|---|---:|---:|---:|---:|" + "---:|" * len(HEADLINE_CHECKS),
+    ]
+    for curriculum, suites in _curricula(summary).items():
+        for name, entry in suites.items():
+            checks = [_estimate_cell(entry.get("checks", {}).get(column)) for column in HEADLINE_CHECKS]
+            cells = [_estimate_cell(entry["faithful"]), _estimate_cell(entry["success"])]
+            cells += [_estimate_cell(entry.get("reward"), spec=".1f"), *checks]
+            lines.append(f"| {curriculum} | {name} | {entry['paths']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def run_suites(folder: Path, curriculum: str) -> dict[str, dict]:
+    """One run's suites for ``curriculum`` from its ``reports/eval`` folder: ``metrics.json`` and the
+    holdout's parts (``holdout_parts.json``), each rate with its Wilson interval over the episodes."""
+    base = Path(folder) / curriculum
+    try:
+        suites = json.loads((base / "metrics.json").read_text(encoding="utf-8"))
+        parts = base / PARTS_FILE
+        return {**suites, **(json.loads(parts.read_text(encoding="utf-8")) if parts.exists() else {})}
+    except (OSError, json.JSONDecodeError) as error:
+        raise CompareError(f"cannot read {base}'s metrics (stage evaluate makes them): {error}") from None
+
+
+def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricula: Sequence[str]) -> str:
+    """For each of ``curricula`` and each suite of :func:`per_path_summary` but ``seen``, the summary's
+    row (called ``label``: over its runs and paths) beside each of ``runs`` (label -> a run's
+    ``reports/eval`` folder: one seed, its rates with Wilson intervals over the episodes): the default
+    protocol beside another."""
+    lines = [
+        "| curriculum | suite | run | faithful | success | reward |",
+        "|---|---|---|---:|---:|---:|",
+    ]
+    for curriculum in curricula:
+        flown = {label: run_suites(folder, curriculum) for label, folder in runs.items()}
+        for name, entry in _curricula(summary)[curriculum].items():
+            if name == SEEN:
+                continue
+            cells = [_estimate_cell(entry["faithful"]), _estimate_cell(entry["success"])]
+            cells.append(_estimate_cell(entry.get("reward"), spec=".1f"))
+            lines.append(f"| {curriculum} | {name} | {label} | " + " | ".join(cells) + " |")
+            for run, suites in flown.items():
+                if name not in suites:
+                    raise CompareError(f"{run}: its {curriculum} agent did not fly {name}")
+                m = suites[name]
+                cells = [_value_cell(m[f"{k}_rate"], m[f"{k}_ci95"], ".0%") for k in ("faithful", "success")]
+                lines.append(f"| {curriculum} | {name} | {run} | " + " | ".join(cells) + f" | {m['reward']:.1f} |")
     return "\n".join(lines)
 
 

@@ -655,3 +655,39 @@ def test_compare_zero_shot_puts_a_language_never_trained_beside_the_same_routes_
     assert "kn" in capsys.readouterr().err
     assert main(["compare", "--zero-shot", "kn"]) == 2
     assert "--per-path" in capsys.readouterr().err
+
+
+def test_the_headline_keeps_the_rates_and_three_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
+    import pandas as pd
+
+    from pipeline.compare import HEADLINE_CHECKS, headline_table, protocol_table
+
+    folders = {}
+    for label, went in (("seed5", [1.0, 0.5, 0.0]), ("seed6", [1.0, 0.5, 1.0])):
+        folder = paths_folder(tmp_path, label, [1.0, 0.5, 0.0])
+        rows = pd.read_csv(folder / "telugu" / "paths.csv")
+        rows["text_swapped_went_to_shown_rate"] = went
+        rows.to_csv(folder / "telugu" / "paths.csv", index=False)
+        folders[label] = folder
+    summary = per_path_summary(folders)
+    table = headline_table(summary).splitlines()
+    assert table[0].startswith("Trained on: 2 runs on a machine not recorded. Mean over 2 runs")
+    assert table[2].endswith(" | ".join(HEADLINE_CHECKS.values()) + " |")
+    row = [cell.strip() for cell in table[4].strip("|").split("|")]
+    assert row[:3] == ["telugu", "holdout", "3"] and row[3:5] == ["50% [50%, 50%]", "57% [57%, 57%]"]
+    assert row[5] == "–" and row[6].startswith("67% [") and row[7:] == ["–", "–"]  # columns the runs lack
+    # Another protocol's run beside the summary, its rates with their Wilson intervals.
+    other = tmp_path / "protocol" / "telugu"
+    other.mkdir(parents=True)
+    metrics = {"faithful_rate": 0.25, "faithful_ci95": [0.1, 0.5], "success_rate": 0.5}
+    (other / "metrics.json").write_text(json.dumps({"holdout": {**metrics, "success_ci95": [0.3, 0.7], "reward": -5}}))
+    table = protocol_table(summary, "default, 2 runs", {"paper protocol, seed 5": other.parent}, ["telugu"])
+    assert table.splitlines()[2].startswith("| telugu | holdout | default, 2 runs | 50% [")
+    assert table.splitlines()[3] == (
+        "| telugu | holdout | paper protocol, seed 5 | 25% [10%, 50%] | 50% [30%, 70%] | -5.0 |"
+    )
+    (other / "metrics.json").write_text(json.dumps({"seen": metrics}))
+    with pytest.raises(CompareError, match="did not fly holdout"):
+        protocol_table(summary, "default", {"paper protocol": other.parent}, ["telugu"])
+    with pytest.raises(CompareError, match="stage evaluate"):
+        protocol_table(summary, "default", {"nothing": tmp_path / "nothing"}, ["telugu"])

@@ -21,6 +21,7 @@ from pipeline.compare import (
     confirmation_targets,
     encoders_markdown,
     evaluated_runs,
+    headline_table,
     paper_protocol_params,
     paper_tables,
     per_path_summary,
@@ -183,10 +184,13 @@ def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_and
     assert not missing or f"not yet run on this code: {', '.join(missing)}".lower() in readme.lower(), missing
 
 
-def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it():
+REFERENCE_PAGE = "docs/experiments/reference-run.md"  # seed 0 and the development seeds
+
+
+def test_the_summary_is_made_from_the_committed_seeds_and_the_reference_page_quotes_it():
     summary = read(SUMMARY_FILE)
     assert summary == summary_document(read(SEEDS_FILE) + read(ALGORITHMS_FILE))
-    assert readme_block("summary") == summary_markdown(summary).strip()
+    assert readme_block("summary", REFERENCE_PAGE) == summary_markdown(summary).strip()
     seeds = summary["encoders"]["seeds"]
     assert seeds == list(range(len(seeds))), "the seeds are 0, 1, ... with none left out"
     for curriculum in PARAMS.curricula:
@@ -194,13 +198,12 @@ def test_the_summary_is_made_from_the_committed_seeds_and_the_readme_quotes_it()
         assert list(summary["sac"][curriculum]) == [SEEN, *PARAMS.evaluate.suites[curriculum], HOLDOUT]
         for entry in summary["sac"][curriculum].values():
             assert entry["seeds"] == seeds, "every curriculum and suite over the same seeds"
-    # A result is five seeds: until the defaults have them, the table's heading says how many it has,
-    # and it is the headline only until the confirmation run is.
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    heading = re.findall(r"^### (.*)$", readme[: readme.index("<!-- summary -->")], re.M)[-1]
-    so_far = f"(seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} so far)"
+    # A result is five seeds: until the development seeds have them, the table's heading says how many.
+    page = (ROOT / REFERENCE_PAGE).read_text(encoding="utf-8")
+    heading = re.findall(r"^## (.*)$", page[: page.index("<!-- summary -->")], re.M)[-1]
+    so_far = f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} so far)"
     assert len(seeds) >= 5 or heading.endswith(so_far), heading
-    assert heading.startswith("Development") if "<!-- confirmation -->" in readme else heading.startswith("Headline")
+    assert "development seeds" in heading, heading
 
 
 CONFIRMATION_FILE = "reports/confirmation.json"  # `dvc exp show --json` of the confirmation run's seeds
@@ -256,12 +259,13 @@ def test_the_readme_headline_is_the_confirmation_run_once_all_its_seeds_are_in()
     """The protocol: the README's headline is the confirmation run's table, and only once it has every seed."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     if len(confirmation_folders()) < len(CONFIRMATION_SEEDS):
-        assert "<!-- confirmation -->" not in readme, "the headline waits for every confirmation seed"
+        assert "<!-- headline -->" not in readme, "the headline waits for every confirmation seed"
         assert CONFIRMATION_PAGE.removeprefix("docs/") in readme or CONFIRMATION_PAGE in readme
         return
-    for block in ("confirmation", "confirmation-checks"):
-        assert readme_block(block) == readme_block(block, CONFIRMATION_PAGE), block
-    heading = re.findall(r"^### (.*)$", readme[: readme.index("<!-- confirmation -->")], re.M)[-1]
+    summary = per_path_summary(confirmation_folders())
+    expected = headline_table(summary) + "\n\n" + targets_markdown(summary, confirmation_targets(PARAMS.curricula))
+    assert readme_block("headline") == expected
+    heading = re.findall(r"^### (.*)$", readme[: readme.index("<!-- headline -->")], re.M)[-1]
     assert heading.startswith("Headline") and "seeds 5-9" in heading, heading
 
 

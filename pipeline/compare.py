@@ -787,6 +787,7 @@ def per_path_table(summary: dict) -> str:
 
 
 HEADLINE_CHECKS = {  # checks_table's columns the headline keeps: is the text what the agent flies by?
+    "text_mean_success_rate": "text set to the mean: success",
     "text_swapped_went_to_shown_rate": "shown another region's phrase: went there",
     f"{TOUR_BASELINE}_faithful_rate": "text-blind tour: faithful",
     "pilot_success_rate": "scripted pilot: success",
@@ -796,7 +797,8 @@ HEADLINE_CHECKS = {  # checks_table's columns the headline keeps: is the text wh
 def headline_table(summary: dict) -> str:
     """The README's headline: per curriculum and suite of :func:`per_path_summary`, faithful success,
     success and the reward's paper reading (mean over runs and paths, 95% stratified-bootstrap
-    interval), and three of :func:`checks_table`'s columns; the rest on the results page."""
+    interval), and four of :func:`checks_table`'s columns (:data:`HEADLINE_CHECKS`); the rest on the
+    results page."""
     lines = [
         f"{machines_line(summary['machines'])} Mean over {len(summary['runs'])} runs and the paths [95% stratified-"
         "bootstrap interval].",

@@ -657,7 +657,7 @@ def test_compare_zero_shot_puts_a_language_never_trained_beside_the_same_routes_
     assert "--per-path" in capsys.readouterr().err
 
 
-def test_the_headline_keeps_the_rates_and_three_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
+def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
     import pandas as pd
 
     from pipeline.compare import HEADLINE_CHECKS, headline_table, protocol_table
@@ -675,7 +675,7 @@ def test_the_headline_keeps_the_rates_and_three_checks_and_the_protocol_table_pu
     assert table[2].endswith(" | ".join(HEADLINE_CHECKS.values()) + " |")
     row = [cell.strip() for cell in table[4].strip("|").split("|")]
     assert row[:3] == ["telugu", "holdout", "3"] and row[3:5] == ["50% [50%, 50%]", "57% [57%, 57%]"]
-    assert row[5] == "–" and row[6].startswith("67% [") and row[7:] == ["–", "–"]  # columns the runs lack
+    assert row[5] == "–" and row[6] == "–" and row[7].startswith("67% [") and row[8:] == ["–", "–"]  # not run
     # Another protocol's run beside the summary, its rates with their Wilson intervals.
     other = tmp_path / "protocol" / "telugu"
     other.mkdir(parents=True)

@@ -26,6 +26,7 @@ from pipeline.compare import (
     paper_tables,
     per_path_summary,
     per_path_table,
+    protocol_table,
     runs_by_algo,
     summary_document,
     summary_markdown,
@@ -303,6 +304,31 @@ def test_the_paper_protocol_run_is_its_params(default_params_document):
     assert len(runs) == 1, [name for name, _, _ in runs]
     (name, _, params), expected = runs[0], trained_with(paper_protocol_params(default_params_document))
     assert trained_with(params) == expected, f"{name} is not the paper protocol on the committed defaults"
+
+
+PAPER_PROTOCOL_FOLDER = "reports/paper_protocol/seed5/eval"  # the run's reports/eval
+PAPER_PROTOCOL_PAGE = "docs/experiments/paper-protocol.md"
+
+
+def paper_protocol_markdown() -> str:
+    """The paper protocol's rows beside the confirmation run's: the block the README and its page quote."""
+    paper_curricula = [name for name, curriculum in PARAMS.curricula.items() if curriculum.generate is None]
+    beside = {
+        "default, seed 5": ROOT / CONFIRMATION_FOLDERS / "seed5" / "eval",
+        "paper protocol, seed 5": ROOT / PAPER_PROTOCOL_FOLDER,
+    }
+    summary = per_path_summary(confirmation_folders())
+    return protocol_table(summary, "default, seeds 5-9", beside, paper_curricula)
+
+
+def test_the_paper_protocol_folder_is_the_runs_and_stands_beside_the_headline():
+    (name, evaluations, _), *_ = evaluated_runs(read(PAPER_PROTOCOL_FILE))
+    for curriculum, metrics in evaluations.items():
+        recorded = json.loads((ROOT / PAPER_PROTOCOL_FOLDER / curriculum / "metrics.json").read_text(encoding="utf-8"))
+        assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
+    expected = paper_protocol_markdown()
+    assert readme_block("paper-protocol", PAPER_PROTOCOL_PAGE) == expected
+    assert readme_block("paper-protocol") == expected
 
 
 EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments

@@ -940,7 +940,8 @@ def _route_rows(table: pd.DataFrame, wanted: list[tuple[str, str, int]]) -> pd.D
 def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
     """Per curriculum and per suite written partly or wholly in ``language`` (a lexicon code the
     curriculum never trained on), faithful success and success on its paths beside the same routes
-    flown in the curriculum's own languages (the other suites' paths with the same regions), over
+    flown in the curriculum's own languages (the other suites' paths with the same regions; its
+    training paths, ``seen``, only for a route no other suite flies), over
     ``runs`` (label -> a run's ``reports/eval`` folder), and the ratio of the two means."""
     lexicon = default_lexicon()
     language = lexicon.check_languages([language])[0]
@@ -949,7 +950,8 @@ def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
     for curriculum, by_run in _paths_tables(runs).items():
         by_run = {label: _with_routes(table, lexicon) for label, table in by_run.items()}
         first = next(iter(by_run.values()))
-        own = first[~first.suite.isin([*zero_shot_suites, HOLDOUT])]  # the routes in its own languages
+        own = first[~first.suite.isin([*zero_shot_suites, HOLDOUT])]  # the routes in its own languages,
+        own = pd.concat([own[own.suite != SEEN], own[own.suite == SEEN]])  # its training paths the last resort
         for name in (n for n in zero_shot_suites if n in set(first.suite)):
             flown = first[first.suite == name]
             wanted, twins = [], []  # each path's row, and its route's row in the agent's own languages

@@ -657,6 +657,28 @@ def test_compare_zero_shot_puts_a_language_never_trained_beside_the_same_routes_
     assert "--per-path" in capsys.readouterr().err
 
 
+def test_zero_shot_takes_a_routes_twin_from_another_suite_before_the_training_paths(tmp_path):
+    import pandas as pd
+
+    from pipeline.compare import zero_shot_summary
+    from pipeline.suites import seen_suite, suite
+
+    folder = tmp_path / "seed5" / "multi"
+    folder.mkdir(parents=True)
+    named = {"seen": seen_suite(["en"]), "mixed": suite("mixed"), "unseen_multi": suite("unseen_multi")}
+    named["mixed_kannada"] = suite("mixed_kannada")
+    rate = {"seen": 1.0, "mixed": 0.5, "unseen_multi": 0.5, "mixed_kannada": 0.5}
+    rows = [
+        {"suite": name, "path": e.path.instruction, "faithful_rate": rate[name], "success_rate": 1.0, "episodes": 10}
+        for name, entries in named.items()
+        for e in entries
+    ]
+    pd.DataFrame(rows).to_csv(folder / "paths.csv", index=False)
+    entry = zero_shot_summary({"seed5": folder.parent}, "kn")["curricula"]["multi"]["mixed_kannada"]
+    assert entry["paths"] == 9 and entry["own_suites"] == ["mixed", "unseen_multi"]  # not its training paths
+    assert entry["faithful_own"]["mean"] == 0.5 and entry["faithful_ratio"] == 1.0
+
+
 def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
     import pandas as pd
 

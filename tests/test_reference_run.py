@@ -32,6 +32,8 @@ from pipeline.compare import (
     summary_markdown,
     targets_markdown,
     trained_with,
+    zero_shot_summary,
+    zero_shot_table,
 )
 from pipeline.evaluation import HOLDOUT_PARTS, SUMMARY_KEYS
 from pipeline.params import ALGOS, load_params
@@ -297,9 +299,6 @@ def test_the_paper_protocol_starts_every_paper_curriculum_at_top_center(default_
 
 
 def test_the_paper_protocol_run_is_its_params(default_params_document):
-    file = ROOT / PAPER_PROTOCOL_FILE
-    if not file.exists():
-        pytest.skip(f"{PAPER_PROTOCOL_FILE}: the paper-protocol run is still to be made")
     runs = evaluated_runs(read(PAPER_PROTOCOL_FILE))
     assert len(runs) == 1, [name for name, _, _ in runs]
     (name, _, params), expected = runs[0], trained_with(paper_protocol_params(default_params_document))
@@ -312,7 +311,7 @@ PAPER_PROTOCOL_PAGE = "docs/experiments/paper-protocol.md"
 
 def paper_protocol_markdown() -> str:
     """The paper protocol's rows beside the confirmation run's: the block the README and its page quote."""
-    paper_curricula = [name for name, curriculum in PARAMS.curricula.items() if curriculum.generate is None]
+    paper_curricula = [name for name in PARAMS.curricula if name not in PARAMS.generated]
     beside = {
         "default, seed 5": ROOT / CONFIRMATION_FOLDERS / "seed5" / "eval",
         "paper protocol, seed 5": ROOT / PAPER_PROTOCOL_FOLDER,
@@ -395,3 +394,30 @@ def test_the_kannada_encoders_page_quotes_its_records():
     for run in [*record, *by_language]:  # the switch alone, on confirmation seeds
         params = run["data"]["params"]["params.yaml"]["data"]
         assert params["pairs"]["languages"] == [*PARAMS.pairs.languages, "kn"] and params["seed"] in CONFIRMATION_SEEDS
+
+
+KANNADA_FILE = "reports/trials/kannada_zero_shot.json"  # `dvc exp show --json` of the Kannada zero-shot run
+KANNADA_FOLDER = "reports/trials/kannada_zero_shot/seed5/eval"  # its multi agent's reports/eval
+KANNADA_PAGE = "docs/experiments/kannada-zero-shot.md"
+
+
+def test_the_kannada_run_never_trains_its_agent_on_kannada_and_its_page_quotes_it(default_params_document):
+    (name, evaluations, params), *others = evaluated_runs(read(KANNADA_FILE))
+    assert not others
+    defaults = confirmation_params(default_params_document, 5)
+    multi_suites = [*defaults["evaluate"]["suites"]["multi"], "unseen_kannada", "mixed_kannada"]
+    expected = {
+        **defaults,
+        "pairs": {**defaults["pairs"], "languages": [*defaults["pairs"]["languages"], "kn"]},
+        "evaluate": {
+            **defaults["evaluate"],
+            "suites": {**defaults["evaluate"]["suites"], "multi": multi_suites},
+        },
+        "sac": {**defaults["sac"], "steps": {**defaults["sac"]["steps"], "telugu": 10_000, "generated": 10_000}},
+    }
+    assert trained_with(params) == trained_with(expected), f"{name} is not the documented Kannada run"
+    assert "kn" not in params["curricula"]["multi"]["languages"]  # zero-shot: never a Kannada phrase in training
+    recorded = json.loads((ROOT / KANNADA_FOLDER / "multi" / "metrics.json").read_text(encoding="utf-8"))
+    assert as_exp_show_records(recorded) == evaluations["multi"], f"{name}: the multi metrics are not the run's"
+    summary = zero_shot_summary({KANNADA_FOLDER: ROOT / KANNADA_FOLDER}, "kn")
+    assert readme_block("kannada-zero-shot", KANNADA_PAGE) == zero_shot_table(summary)

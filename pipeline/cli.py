@@ -296,16 +296,14 @@ def _compare(args: argparse.Namespace) -> int:
     try:
         if args.zero_shot and not args.per_path:
             raise CompareError("--zero-shot reads the runs' reports/eval folders: give them with --per-path")
-        if args.per_path and args.zero_shot:
-            summary = zero_shot_summary({folder: Path(folder) for folder in args.per_path}, args.zero_shot)
-            if args.summary is not None:
-                _write_json(args.summary, summary, indent=2)
-            print(zero_shot_table(summary))
-            return 0
         if args.per_path:
-            summary = per_path_summary({folder: Path(folder) for folder in args.per_path})
+            runs = {folder: Path(folder) for folder in args.per_path}
+            summary = zero_shot_summary(runs, args.zero_shot) if args.zero_shot else per_path_summary(runs)
             if args.summary is not None:
                 _write_json(args.summary, summary, indent=2)
+            if args.zero_shot:
+                print(zero_shot_table(summary))
+                return 0
             print(per_path_markdown(summary))
             if args.targets:
                 print("\n" + targets_markdown(summary, confirmation_targets(load_params().curricula)))

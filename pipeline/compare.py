@@ -26,7 +26,7 @@ from pipeline.evaluation import ABLATIONS_DIR, AGENT, BASELINES, HOLDOUT_PARTS, 
 from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
 from pipeline.policies import ABLATIONS
-from pipeline.stages.evaluate import MACHINE_FILE, PARTS_FILE, SAME_START_FILE
+from pipeline.stages.evaluate import MACHINE_FILE, PARTS_FILE, SAME_START_FILE, metrics_file
 from pipeline.suites import HOLDOUT, SEEN, paper_average, seen_suite, suite, suite_languages, suite_names
 
 METRICS_PREFIX = "reports/eval/"
@@ -820,7 +820,7 @@ def run_suites(folder: Path, curriculum: str) -> dict[str, dict]:
     holdout's parts (``holdout_parts.json``), each rate with its Wilson interval over the episodes."""
     base = Path(folder) / curriculum
     try:
-        suites = json.loads((base / "metrics.json").read_text(encoding="utf-8"))
+        suites = json.loads(metrics_file(curriculum, AGENT, base).read_text(encoding="utf-8"))
         parts = base / PARTS_FILE
         return {**suites, **(json.loads(parts.read_text(encoding="utf-8")) if parts.exists() else {})}
     except (OSError, json.JSONDecodeError) as error:

@@ -43,14 +43,74 @@ def _pilot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _load_agent(curriculum: str):
-    """The trained agent of ``curriculum`` as ``(model, record, guidance)``, its source printed; or,
-    for an unknown curriculum or a missing or damaged agent, the exit status of the error printed."""
-    from pipeline.params import ParamsError, load_params
-    from pipeline.shipped import agent_source, shipped_curricula
+ZERO_SHOT = Path("models/zero_shot")
+"""Reference agents for a language no curriculum trains on: ``<language>/`` is laid out as
+``models/shipped`` (``python -m pipeline ship`` in a reference experiment whose encoders learned the
+language, docs/pipeline.md), and flies an instruction in it that the agent chosen cannot read."""
+FLY_CURRICULUM = "generated"  # the agent that follows new instructions
+
+
+def _zero_shot_curricula(root: Path = Path(".")) -> dict[str, list[Path]]:
+    """Curriculum -> the zero-shot reference folders (``models/zero_shot/<language>``) that ship it."""
+    from pipeline.shipped import MANIFEST
+
+    found: dict[str, list[Path]] = {}
+    for folder in sorted((root / ZERO_SHOT).glob(f"*/{MANIFEST}")):
+        for curriculum in json.loads(folder.read_text(encoding="utf-8"))["agents"]:
+            found.setdefault(curriculum, []).append(folder.parent)
+    return found
+
+
+def _unread_languages(encoder_dir: Path, path) -> list[str]:
+    """The languages of ``path``'s phrases whose letters the encoders in ``encoder_dir`` never
+    learned (none when the encoders cannot be read: loading them says what is wrong)."""
+    from pipeline.encoders import VOCABULARY_FILE, CharVocabulary
 
     try:
-        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()))
+        vocabulary = CharVocabulary(json.loads((encoder_dir / VOCABULARY_FILE).read_text(encoding="utf-8")))
+    except (OSError, ValueError):
+        return []
+    return list(dict.fromkeys(w.language for w in path.waypoints if not vocabulary.covers(w.text)))
+
+
+def _agent_source(curriculum: str, path, chosen: bool):
+    """Where the agent that flies ``path`` is read from: ``curriculum``'s (your own run's, else the
+    shipped one) unless its encoders cannot read ``path``; then a zero-shot reference agent of that
+    curriculum whose encoders can, or, when the user chose no curriculum, of any curriculum.
+    Returns ``(source, curriculum)``; ``source`` is None when there is no agent at all."""
+    from pipeline.shipped import ENCODERS, AgentSource, agent_source
+
+    source = agent_source(curriculum)
+    unread = _unread_languages(source.encoder_dir, path) if source is not None and path is not None else []
+    if not unread and (source is not None or path is None):
+        return source, curriculum
+    shipping = _zero_shot_curricula()
+    for candidate in [curriculum] + ([] if chosen else sorted(set(shipping) - {curriculum})):
+        for folder in shipping.get(candidate, []):
+            reference = AgentSource(folder / candidate, folder / ENCODERS, shipped=True)
+            if (reference.agent_dir / "model.zip").is_file() and not _unread_languages(reference.encoder_dir, path):
+                if unread:
+                    names = default_lexicon().language_names
+                    print(
+                        f"the {curriculum} agent's encoders never learned {', '.join(names[c] for c in unread)}: "
+                        f"the {candidate} agent of the zero-shot reference {folder} flies it"
+                    )
+                return reference, candidate
+    return source, curriculum
+
+
+def _load_agent(curriculum: str | None, path=None):
+    """The trained agent of ``curriculum`` (None: the one ``fly`` flies by default) as ``(model,
+    record, guidance, curriculum)``, its source printed; for an instruction ``path`` its encoders
+    cannot read, a zero-shot reference agent that can (``ZERO_SHOT``); or, for an unknown curriculum
+    or a missing or damaged agent, the exit status of the error printed."""
+    from pipeline.params import ParamsError, load_params
+    from pipeline.shipped import shipped_curricula
+
+    chosen = curriculum is not None
+    curriculum = curriculum or FLY_CURRICULUM
+    try:
+        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()) | set(_zero_shot_curricula()))
     except ParamsError as error:
         return _error(error)
     if curriculum not in curricula:  # a name, never a path
@@ -59,7 +119,7 @@ def _load_agent(curriculum: str):
                 f"unknown curriculum {curriculum!r}; curricula (params.yaml, shipped agents): {', '.join(curricula)}"
             )
         )
-    source = agent_source(curriculum)
+    source, curriculum = _agent_source(curriculum, path, chosen)
     if source is None:
         return _error(
             f"no {curriculum} agent: neither your own run's (models/agents/{curriculum}) nor a shipped "
@@ -68,11 +128,11 @@ def _load_agent(curriculum: str):
     from pipeline.agents import load_agent
 
     try:
-        loaded = load_agent(source.agent_dir, source.encoder_dir)
+        model, record, guidance = load_agent(source.agent_dir, source.encoder_dir)
     except Exception as error:  # mismatched or damaged files: a set-up error, not a failed flight
         return _error(f"cannot load {source.describe()}: {error}; `dvc repro train_agent` makes it anew")
     print(f"using {source.describe()}")
-    return loaded
+    return model, record, guidance, curriculum
 
 
 def _gif_problem(gif: Path) -> str | None:
@@ -97,35 +157,42 @@ def _fly(args: argparse.Namespace) -> int:
         problem = _gif_problem(args.gif)
         if problem is not None:
             return _error(f"cannot write the GIF: {problem}")
-    loaded = _load_agent(args.curriculum)
+    loaded = _load_agent(args.curriculum, path)
     if isinstance(loaded, int):
         return loaded
-    model, record, guidance = loaded
+    model, record, guidance, curriculum = loaded
     from pipeline.flight import flight_images, fly, untrained_parts, write_gif
+    from pipeline.shipped import ENCODERS
 
     lexicon = default_lexicon()
     names = lexicon.language_names
     # The encoders read a language only if they learned it: its letters stand for nothing to them otherwise.
     unlearned = list(dict.fromkeys(w.language for w in path.waypoints if not guidance.model.vocabulary.covers(w.text)))
     if unlearned:
+        readers = [
+            c
+            for c, folders in _zero_shot_curricula().items()
+            if c != curriculum and any(not _unread_languages(folder / ENCODERS, path) for folder in folders)
+        ]
         return _error(
             f"the encoders never learned {', '.join(f'{names[c]} ({c})' for c in unlearned)}: their training pairs "
             f"had none of its letters; train them with it in `pairs.languages` (docs/pipeline.md, *Kannada*)"
+            + "".join(f", or fly the zero-shot reference agent: --curriculum {c}" for c in sorted(readers))
         )
     zero_shot = list(dict.fromkeys(w.language for w in path.waypoints if w.language not in record["languages"]))
     if zero_shot:
         print(
-            f"zero-shot: the {args.curriculum} agent never trained on {', '.join(names[c] for c in zero_shot)}; "
+            f"zero-shot: the {curriculum} agent never trained on {', '.join(names[c] for c in zero_shot)}; "
             "its encoders learned the language, so it flies it by their embeddings alone"
         )
     untrained = untrained_parts(record, path)
     if untrained:
         print(
-            f"warning: the {args.curriculum} agent never trained on {', '.join(untrained)}; the generated "
+            f"warning: the {curriculum} agent never trained on {', '.join(untrained)}; the generated "
             "curriculum trains every region and leg (--curriculum generated)",
             file=sys.stderr,
         )
-    print(f"flying the {record['algo']} agent of curriculum {args.curriculum!r} (seed {args.seed}): {path}")
+    print(f"flying the {record['algo']} agent of curriculum {curriculum!r} (seed {args.seed}): {path}")
 
     def reached(step: int, waypoint) -> None:
         print(f"  step {step:4d}: reached {waypoint.text} ({waypoint.region}, {waypoint.language})")
@@ -145,7 +212,7 @@ def _fly(args: argparse.Namespace) -> int:
         f"{r.reward:.1f} (paper reading; strict reading {r.reward_strict:.1f})"
     )
     if args.gif is not None:
-        write_gif(flight_images(flight, path, f"{args.curriculum} agent, seed {args.seed}"), args.gif)
+        write_gif(flight_images(flight, path, f"{curriculum} agent, seed {args.seed}"), args.gif)
         print(f"wrote {args.gif}")
     return 0 if r.success else 1
 
@@ -193,7 +260,7 @@ def _off_path(args: argparse.Namespace) -> int:
     loaded = _load_agent(args.curriculum)
     if isinstance(loaded, int):
         return loaded
-    model, _, guidance = loaded
+    model, _, guidance, _ = loaded
     import gymnasium as gym
     import numpy as np
     from tqdm import tqdm
@@ -245,7 +312,7 @@ def _same_start(args: argparse.Namespace) -> int:
         loaded = _load_agent(args.curriculum)
         if isinstance(loaded, int):
             return loaded
-        model, _, guidance = loaded
+        model, _, guidance, _ = loaded
         agent = (model, guidance)
     envs, policy = condition_flyer(args.condition, course.languages, agent)
     flown = {args.suite: entries}
@@ -262,7 +329,11 @@ def _ship(args: argparse.Namespace) -> int:
     from pipeline.shipped import SHIPPED, ship
 
     try:
-        manifest = ship(list(load_params().curricula))
+        curricula = list(load_params().curricula)
+        unknown = sorted(set(args.curricula or []) - set(curricula))
+        if unknown:
+            return _error(f"unknown curricula {', '.join(unknown)}; curricula (params.yaml): {', '.join(curricula)}")
+        manifest = ship(args.curricula or curricula)
     except FileNotFoundError as error:
         return _error(error)
     print(f"shipped {', '.join(manifest['agents'])} and their encoders in {SHIPPED}")
@@ -429,9 +500,10 @@ def main(argv: list[str] | None = None) -> int:
     fly.add_argument("instruction", help='e.g. "top center, మధ్య కుడి, நடு மையம், bottom center"')
     fly.add_argument(
         "--curriculum",
-        default="generated",
         help="which trained agent flies: a curriculum of params.yaml or of the shipped agents (default: "
-        "generated, trained on drawn routes in four languages: the one that follows new instructions)",
+        f"{FLY_CURRICULUM}, trained on drawn routes in four languages: the one that follows new instructions; "
+        f"for an instruction in a language its encoders never learned, a zero-shot reference agent of "
+        f"{ZERO_SHOT} whose encoders did)",
     )
     fly.add_argument("--seed", type=_seed, default=0, help="env seed: terrain and initial push (default 0)")
     fly.add_argument(
@@ -477,7 +549,12 @@ def main(argv: list[str] | None = None) -> int:
         "ship",
         help="copy the current run's agents and encoders to models/shipped (after a new reference run)",
         description="Copy models/agents/<curriculum> of every curriculum in params.yaml and models/encoders to "
-        "models/shipped, with their DVC hashes in models/shipped/shipped.json (they must equal dvc.lock's).",
+        "models/shipped, with their DVC hashes in models/shipped/shipped.json (they must equal dvc.lock's). "
+        f"A zero-shot reference ({ZERO_SHOT}/<language>) is this folder shipped with --curricula in the "
+        "workspace of the experiment whose encoders learned the language (docs/pipeline.md).",
+    )
+    ship_command.add_argument(
+        "--curricula", nargs="+", metavar="CURRICULUM", help="ship only these (default: all of params.yaml)"
     )
     ship_command.set_defaults(run=_ship)
 

@@ -366,6 +366,35 @@ def test_fly_uses_the_shipped_agent_when_there_is_no_own_run(project_folder, cap
     assert gif.stat().st_size > 0
 
 
+KANNADA_INSTRUCTION = "ಮೇಲಿನ ಕೇಂದ್ರ, ಮಧ್ಯ ಎಡ, ಕೆಳಗಿನ ಕೇಂದ್ರ"  # top center, middle left, bottom center
+
+
+def test_fly_takes_the_zero_shot_reference_for_a_language_the_default_encoders_never_learned(project_folder, capsys):
+    from pipeline.cli import ZERO_SHOT
+
+    shutil.copytree(ROOT / "models/shipped", project_folder / "models/shipped")
+    shutil.copytree(ROOT / ZERO_SHOT, project_folder / ZERO_SHOT)
+    code = main(["fly", KANNADA_INSTRUCTION])
+    out = capsys.readouterr().out
+    assert code == (0 if "success: every waypoint" in out else 1)
+    assert "the generated agent's encoders never learned Kannada" in out
+    assert "using the shipped reference agent (models/zero_shot/kn/multi)" in out
+    assert "zero-shot: the multi agent never trained on Kannada" in out
+    assert "reached ಮಧ್ಯ ಎಡ (middle left, kn)" in out  # the agent reads the Kannada phrase, not a blank
+
+
+def test_a_chosen_curriculum_that_cannot_read_the_language_names_the_zero_shot_reference(project_folder, capsys):
+    from pipeline.cli import ZERO_SHOT
+
+    shutil.copytree(ROOT / "models/shipped", project_folder / "models/shipped")
+    assert main(["fly", KANNADA_INSTRUCTION, "--curriculum", "telugu"]) == 2
+    assert "--curriculum multi" not in capsys.readouterr().err  # no zero-shot reference here
+    shutil.copytree(ROOT / ZERO_SHOT, project_folder / ZERO_SHOT)
+    assert main(["fly", KANNADA_INSTRUCTION, "--curriculum", "telugu"]) == 2
+    err = capsys.readouterr().err
+    assert "the encoders never learned Kannada (kn)" in err and "zero-shot reference agent: --curriculum multi" in err
+
+
 def test_an_own_run_takes_precedence_over_the_shipped_agent(project_folder):
     from pipeline.shipped import agent_source
 

@@ -367,17 +367,21 @@ def test_the_shipped_agents_are_the_committed_runs():
 
 def test_the_shipped_agents_act_as_the_trained_ones():
     from pipeline.agents import load_agent
+    from pipeline.cli import ZERO_SHOT
     from pipeline.shipped import ENCODERS, MANIFEST, SHIPPED, fingerprint_actions
 
-    manifest = read(f"{SHIPPED.as_posix()}/{MANIFEST}")
-    recorded = {name: np.array(shipped["fingerprint"]["actions"]) for name, shipped in manifest["agents"].items()}
-    for curriculum in recorded:
-        model, _, _ = load_agent(ROOT / SHIPPED / curriculum, ROOT / SHIPPED / ENCODERS)
+    recorded = {}
+    for folder in [SHIPPED, ZERO_SHOT / "kn"]:  # the reference run's, the Kannada zero-shot reference
+        manifest = read(f"{folder.as_posix()}/{MANIFEST}")
+        for name, shipped in manifest["agents"].items():
+            recorded[folder / name] = np.array(shipped["fingerprint"]["actions"])
+    for agent_dir, actions in recorded.items():
+        model, _, _ = load_agent(ROOT / agent_dir, ROOT / agent_dir.parent / ENCODERS)
         # The fingerprint was taken on the machine that shipped the agents; another CPU's kernels may
         # round an action's last bit otherwise (an AMD EPYC does one of 32 by 1.2e-7 against the Intel
         # Xeon's), while any other agent acts differently by orders of magnitude more (checked below).
-        np.testing.assert_allclose(fingerprint_actions(model), recorded[curriculum], rtol=0, atol=FINGERPRINT_ATOL)
-        assert (ROOT / SHIPPED / curriculum / "model.zip").stat().st_size < 2_000_000
+        np.testing.assert_allclose(fingerprint_actions(model), actions, rtol=0, atol=FINGERPRINT_ATOL)
+        assert (ROOT / agent_dir / "model.zip").stat().st_size < 2_000_000
     for first, second in itertools.combinations(recorded.values(), 2):
         assert np.abs(first - second).max() > 1000 * FINGERPRINT_ATOL
 
@@ -399,6 +403,26 @@ def test_the_kannada_encoders_page_quotes_its_records():
 KANNADA_FILE = "reports/trials/kannada_zero_shot.json"  # `dvc exp show --json` of the Kannada zero-shot run
 KANNADA_FOLDER = "reports/trials/kannada_zero_shot/seed5/eval"  # its multi agent's reports/eval
 KANNADA_PAGE = "docs/experiments/kannada-zero-shot.md"
+
+
+def test_the_kannada_zero_shot_reference_is_the_committed_runs_multi_agent():
+    from pipeline.cli import ZERO_SHOT
+    from pipeline.shipped import ENCODERS, MANIFEST, dvc_dir_hash, dvc_tree_hash, folder_md5s
+
+    folder = ROOT / ZERO_SHOT / "kn"
+    manifest = read(f"{(ZERO_SHOT / 'kn').as_posix()}/{MANIFEST}")
+    (run,) = [run for run in read(KANNADA_FILE) if run["data"]["params"]["params.yaml"]["data"]["seed"] == 5]
+    outs = {path: out["hash"] for path, out in run["data"]["outs"].items()}
+    assert sorted(manifest["agents"]) == ["multi"]
+    assert dvc_dir_hash(folder / ENCODERS) == manifest["encoders"] == outs["models/encoders"]
+    shipped = manifest["agents"]["multi"]
+    assert dvc_tree_hash(shipped["run_files"]) == shipped["run"] == outs["models/agents/multi"]
+    assert folder_md5s(folder / "multi") == shipped["files"]
+    assert shipped["files"]["agent.json"] == shipped["run_files"]["agent.json"]
+    record = read(f"{(ZERO_SHOT / 'kn').as_posix()}/multi/agent.json")
+    assert record["seed"] == 5 and "kn" not in record["languages"]  # trained without a Kannada phrase
+    vocabulary = json.loads((folder / ENCODERS / "vocabulary.json").read_text(encoding="utf-8"))
+    assert set("ಮೇಲಿನಕೇಂದ್ರಮಧ್ಯಎಡಕೆಳಗಿನಬಲ") <= set(vocabulary)  # its encoders learned Kannada's letters
 
 
 def test_the_kannada_run_never_trains_its_agent_on_kannada_and_its_page_quotes_it(default_params_document):

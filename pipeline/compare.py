@@ -27,7 +27,16 @@ from pipeline.lexicon import default_lexicon
 from pipeline.params import ALGOS
 from pipeline.policies import ABLATIONS
 from pipeline.stages.evaluate import MACHINE_FILE, PARTS_FILE, SAME_START_FILE, metrics_file
-from pipeline.suites import HOLDOUT, SEEN, paper_average, seen_suite, suite, suite_languages, suite_names
+from pipeline.suites import (
+    HOLDOUT,
+    SEEN,
+    listed_suite_names,
+    paper_average,
+    seen_suite,
+    suite,
+    suite_languages,
+    suite_names,
+)
 
 METRICS_PREFIX = "reports/eval/"
 # The confirmation run (docs/evaluation.md, "Protocol"): seeds and a holdout that no default was chosen on.
@@ -552,7 +561,7 @@ def comparison_markdown(document) -> str:
             languages = chosen[algos[0]][2].get("curricula", {}).get(curriculum, {}).get("languages", [])
             entries = seen_suite(languages, lexicon) if languages else []
         else:  # the holdout paths are drawn by the evaluate stage: no per-path numbers in the metrics
-            entries = suite(name, lexicon) if name in suite_names() else []
+            entries = suite(name, lexicon) if name in listed_suite_names() else []
         numbers = sorted({int(n) for m in per_algo.values() if m for n in m.get("paths", {})})
         for number in numbers:
             known = number <= len(entries)
@@ -714,7 +723,7 @@ def per_path_summary(runs: dict[str, Path]) -> dict:
                     )
                 matrix[label] = rows
             entry = {**_stratified_entry(matrix), **_same_start_over_runs(runs, curriculum, name)}
-            if name in suite_names():  # a paper suite: each path over the runs, beside the paper's numbers
+            if name in listed_suite_names():  # a paper suite: each path over the runs, beside the paper's numbers
                 entry["per_path"] = [
                     {
                         "path": path,
@@ -950,7 +959,7 @@ def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
     for curriculum, by_run in _paths_tables(runs).items():
         by_run = {label: _with_routes(table, lexicon) for label, table in by_run.items()}
         first = next(iter(by_run.values()))
-        own = first[~first.suite.isin([*zero_shot_suites, HOLDOUT])]  # the routes in its own languages,
+        own = first[~first.suite.isin(zero_shot_suites)]  # the routes in its own languages (the holdout's too),
         own = pd.concat([own[own.suite != SEEN], own[own.suite == SEEN]])  # its training paths the last resort
         for name in (n for n in zero_shot_suites if n in set(first.suite)):
             flown = first[first.suite == name]

@@ -63,9 +63,11 @@ from pipeline.suites import (
     HOLDOUT_TITLE,
     SEEN,
     SuitePath,
+    holdout_language,
     holdout_suite,
     seen_suite,
     suite,
+    suite_entries,
     suite_title,
     through_bottom_sides,
 )
@@ -114,11 +116,14 @@ def title(name: str) -> str:
 def curriculum_suites(
     languages: Sequence[str], extra: Sequence[str], holdout: HoldoutParams | None = None
 ) -> dict[str, list[SuitePath]]:
-    """``seen`` (the training paths in ``languages``), each suite named in ``extra``, then, given
-    ``holdout`` (``evaluate.holdout``: its paths and seed), the :func:`holdout_suite`."""
-    suites = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra}}
+    """``seen`` (the training paths in ``languages``), each suite of listed paths named in ``extra``,
+    then, given ``holdout`` (``evaluate.holdout``: its paths and seed), the :func:`holdout_suite` and
+    the suites of ``extra`` that write its routes in one language."""
+    drawn = [name for name in extra if holdout_language(name) is not None]
+    suites = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra if name not in drawn}}
     if holdout is not None:
         suites[HOLDOUT] = holdout_suite(languages, holdout.paths, holdout.seed)
+        suites.update({name: suite_entries(name, holdout) for name in drawn})
     return suites
 
 

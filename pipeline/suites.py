@@ -56,8 +56,21 @@ def training_paths(languages: Sequence[str], lexicon: Lexicon | None = None) -> 
 
 
 def suite_names() -> tuple[str, ...]:
-    """The paper's evaluation suites of unseen and mixed-language paths (``seen`` is per curriculum)."""
+    """The evaluation suites ``evaluate.suites`` may list (``seen`` is per curriculum): the paper's
+    suites of unseen and mixed-language paths, the zero-shot ones, and those of the holdout's routes
+    in one language (:func:`holdout_language`)."""
     return tuple(_document()["suites"])
+
+
+def listed_suite_names() -> tuple[str, ...]:
+    """The suites whose paths ``data/suites.json`` lists (the rest are drawn with the holdout)."""
+    return tuple(name for name in suite_names() if holdout_language(name) is None)
+
+
+def holdout_language(name: str) -> str | None:
+    """The language suite ``name`` writes the holdout's routes in (``holdout_kannada``: ``kn``), every
+    waypoint in it; None for a suite of listed paths."""
+    return _document()["suites"].get(name, {}).get("holdout_language")
 
 
 def suite_title(name: str) -> str:
@@ -82,14 +95,18 @@ def paper_average(name: str, languages: Sequence[str], algo: str) -> float | Non
 
 def suite_languages(name: str) -> tuple[str, ...]:
     """The languages the paths of evaluation suite ``name`` are written in."""
+    if holdout_language(name) is not None:
+        return (holdout_language(name),)
     return tuple(dict.fromkeys(language for entry in suite(name) for language in entry.path.languages))
 
 
 def suite(name: str, lexicon: Lexicon | None = None) -> list[SuitePath]:
-    """The paths of evaluation suite ``name`` (one of :func:`suite_names`)."""
+    """The paths of evaluation suite ``name`` (one of :func:`listed_suite_names`)."""
     suites = _document()["suites"]
     if name not in suites:
         raise InstructionError(f"unknown suite {name!r}; valid suites: {', '.join(suites)}")
+    if holdout_language(name) is not None:
+        raise InstructionError(f"suite {name!r} is the holdout's routes, drawn with evaluate.holdout (suite_entries)")
     lexicon = lexicon or default_lexicon()
     return [
         SuitePath(
@@ -103,7 +120,7 @@ def suite(name: str, lexicon: Lexicon | None = None) -> list[SuitePath]:
 def all_paths(lexicon: Lexicon | None = None) -> dict[str, list[Instruction]]:
     """Every path of the paper by group: the 36 training paths, then each evaluation suite."""
     groups = {"training": training_paths(PAPER_LANGUAGES, lexicon)}
-    groups.update({name: [entry.path for entry in suite(name, lexicon)] for name in suite_names()})
+    groups.update({name: [entry.path for entry in suite(name, lexicon)] for name in listed_suite_names()})
     return groups
 
 
@@ -123,7 +140,10 @@ def holdout_suite(languages: Sequence[str], count: int, seed: int, lexicon: Lexi
     suite's own (``evaluate.holdout.seed``), not the pipeline's: every seed's agents fly the same paths."""
     lexicon = lexicon or default_lexicon()
     languages = lexicon.check_languages(languages)
-    excluded = [*training_routes(), *(entry.path.regions for name in suite_names() for entry in suite(name, lexicon))]
+    excluded = [
+        *training_routes(),
+        *(entry.path.regions for name in listed_suite_names() for entry in suite(name, lexicon)),
+    ]
     routes = draw_routes(count, seed, excluded=excluded)
     rng = np.random.default_rng([seed, 1])  # the languages apart from the routes: same routes for every curriculum
     return [
@@ -132,12 +152,21 @@ def holdout_suite(languages: Sequence[str], count: int, seed: int, lexicon: Lexi
     ]
 
 
+def suite_entries(name: str, holdout: HoldoutParams, lexicon: Lexicon | None = None) -> list[SuitePath]:
+    """The paths of suite ``name``: its listed ones, or the holdout's routes (``evaluate.holdout``)
+    all in its :func:`holdout_language`, the same routes as the holdout suite's, in the same order."""
+    language = holdout_language(name)
+    if language is None:
+        return suite(name, lexicon)
+    return holdout_suite([language], holdout.paths, holdout.seed, lexicon)
+
+
 def evaluation_routes(holdout: HoldoutParams) -> frozenset[tuple[str, ...]]:
     """The route of every path any evaluation flies: the training routes (``seen``), the paper's
     suites and the ``holdout`` suite (``evaluate.holdout``: its paths and seed). A generated
     curriculum never trains on one of them."""
     routes = {tuple(route) for route in training_routes()}
-    routes |= {entry.path.regions for name in suite_names() for entry in suite(name)}
+    routes |= {entry.path.regions for name in listed_suite_names() for entry in suite(name)}
     routes |= {entry.path.regions for entry in holdout_suite(["en"], holdout.paths, holdout.seed)}  # any languages
     return frozenset(routes)
 
@@ -168,10 +197,12 @@ class Suite:
 
 def evaluation_suites(languages: Sequence[str], extra: Sequence[str], settings: EvaluateParams) -> dict[str, Suite]:
     """The suites an agent trained on ``languages`` flies: ``seen`` (its training paths), each of
-    ``extra`` (the paper's), then the generated holdout suite (``evaluate.holdout``), each with its
-    episode counts from the ``evaluate`` section."""
+    ``extra`` with listed paths (the paper's, the zero-shot ones), then the generated holdout suite
+    (``evaluate.holdout``) and, after it, each of ``extra`` that writes its routes in one language,
+    each with its episode counts from the ``evaluate`` section."""
     holdout = settings.holdout
-    fixed = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra}}
+    drawn = [name for name in extra if holdout_language(name) is not None]
+    fixed = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra if name not in drawn}}
     suites = {
         name: Suite(name, suite_title(name), entries, settings.episodes, settings.ablation_episodes, generated=False)
         for name, entries in fixed.items()
@@ -184,4 +215,13 @@ def evaluation_suites(languages: Sequence[str], extra: Sequence[str], settings: 
         min(settings.ablation_episodes, holdout.episodes),
         generated=True,
     )
+    for name in drawn:  # after the holdout: the suites before them fly as without them
+        suites[name] = Suite(
+            name,
+            suite_title(name),
+            suite_entries(name, holdout),
+            holdout.episodes,
+            min(settings.ablation_episodes, holdout.episodes),
+            generated=True,
+        )
     return suites

@@ -708,6 +708,30 @@ def test_zero_shot_takes_a_routes_twin_from_another_suite_before_the_training_pa
     assert entry["faithful_own"]["mean"] == 0.5 and entry["faithful_ratio"] == 1.0
 
 
+def test_the_holdout_in_kannada_is_put_beside_the_holdout(tmp_path):
+    import pandas as pd
+
+    from pipeline.compare import zero_shot_summary
+    from pipeline.params import HoldoutParams
+    from pipeline.suites import holdout_suite, suite_entries
+
+    holdout = HoldoutParams(paths=6, episodes=10, seed=2024)
+    named = {"holdout": holdout_suite(["en", "te"], 6, 2024)}
+    named["holdout_kannada"] = suite_entries("holdout_kannada", holdout)
+    rates = {"holdout": [1.0, 1.0, 0.5, 0.5, 1.0, 1.0], "holdout_kannada": [1.0, 0.5, 0.5, 0.5, 1.0, 0.5]}
+    folder = tmp_path / "seed5" / "multi"
+    folder.mkdir(parents=True)
+    rows = [
+        {"suite": name, "path": e.path.instruction, "faithful_rate": rate, "success_rate": 1.0, "episodes": 10}
+        for name, entries in named.items()
+        for e, rate in zip(entries, rates[name], strict=True)
+    ]
+    pd.DataFrame(rows).to_csv(folder / "paths.csv", index=False)
+    entry = zero_shot_summary({"seed5": folder.parent}, "kn")["curricula"]["multi"]["holdout_kannada"]
+    assert entry["paths"] == 6 and entry["own_suites"] == ["holdout"]
+    assert entry["faithful_ratio"] == pytest.approx(4 / 5, abs=1e-3)  # (2/3) / (5/6), to 4 places
+
+
 def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
     import pandas as pd
 

@@ -22,7 +22,7 @@ from pipeline.evaluation import (
     wilson_interval,
 )
 from pipeline.guidance import SENSORS
-from pipeline.lexicon import default_lexicon
+from pipeline.lexicon import InstructionError, default_lexicon
 from pipeline.params import HoldoutParams, ParamsError, parse_params
 from pipeline.policies import (
     ABLATIONS,
@@ -36,7 +36,16 @@ from pipeline.policies import (
 from pipeline.regions import REGIONS
 from pipeline.reward import leg_box
 from pipeline.routes import is_demanding, is_valid_route
-from pipeline.suites import HOLDOUT, SEEN, holdout_suite, paper_average, suite, suite_names, training_routes
+from pipeline.suites import (
+    HOLDOUT,
+    SEEN,
+    holdout_suite,
+    listed_suite_names,
+    paper_average,
+    suite,
+    suite_names,
+    training_routes,
+)
 from pipeline.training_envs import make_guided_env, monitored_env
 
 # The paper's Tables 3-5, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
@@ -72,7 +81,8 @@ def languages_of(spec) -> tuple[str, ...]:
 
 
 def test_the_suites_are_those_of_spec_section_4():
-    assert suite_names() == (*SPEC_SUITES, "unseen_kannada", "mixed_kannada")  # the paper's, then the zero-shot ones
+    # The paper's, then the zero-shot ones: two of listed paths, one of the holdout's routes in Kannada.
+    assert suite_names() == (*SPEC_SUITES, "unseen_kannada", "mixed_kannada", "holdout_kannada")
     for name, expected in SPEC_SUITES.items():
         entries = suite(name)
         assert len(entries) == len(expected)
@@ -92,6 +102,37 @@ def test_the_zero_shot_suites_fly_the_papers_routes_with_kannada_in_place():
     for entry, paper in zip(mixed_kannada, mixed + multi, strict=True):
         expected = tuple("kn" if i % 2 else lang for i, lang in enumerate(paper.path.languages))
         assert entry.path.languages == expected
+
+
+def test_the_holdout_in_kannada_flies_the_holdouts_routes_after_it_and_leaves_the_rest_as_they_were(
+    default_params_document,
+):
+    import copy
+
+    from pipeline.suites import evaluation_suites, suite_languages
+
+    assert suite_languages("holdout_kannada") == ("kn",)
+    with pytest.raises(InstructionError, match="drawn with evaluate.holdout"):
+        suite("holdout_kannada")
+    params = copy.deepcopy(default_params_document)
+    without = parse_params(params)
+    params["pairs"]["languages"] = [*params["pairs"]["languages"], "kn"]
+    params["evaluate"]["suites"]["multi"] = [*params["evaluate"]["suites"]["multi"], "holdout_kannada"]
+    course = parse_params(params).curriculum("multi")
+    flown = evaluation_suites(course.languages, course.suites, parse_params(params).evaluate)
+    before = evaluation_suites(course.languages, without.curriculum("multi").suites, without.evaluate)
+    assert list(flown) == [*before, "holdout_kannada"]  # after the holdout: no other suite's episodes move
+    assert all(flown[name] == before[name] for name in before)
+    kannada, holdout = flown["holdout_kannada"], flown[HOLDOUT]
+    assert [e.path.regions for e in kannada.entries] == [e.path.regions for e in holdout.entries]
+    assert all(set(e.path.languages) == {"kn"} for e in kannada.entries)
+    assert kannada.generated and (kannada.episodes, kannada.ablation_episodes) == (
+        holdout.episodes,
+        holdout.ablation_episodes,
+    )
+    params["pairs"]["languages"].remove("kn")
+    with pytest.raises(ParamsError, match="'holdout_kannada', written in \\['kn'\\]"):
+        parse_params(params)
 
 
 def test_paper_averages_match_the_papers_headline_numbers():
@@ -307,7 +348,7 @@ def test_the_scripted_pilot_is_faithful_on_every_suite(languages, extra):
 
 
 def test_the_holdout_suite_is_new_valid_demanding_and_its_own():
-    paper = {tuple(r) for r in training_routes()} | {e.path.regions for n in suite_names() for e in suite(n)}
+    paper = {tuple(r) for r in training_routes()} | {e.path.regions for n in listed_suite_names() for e in suite(n)}
     multi = holdout_suite(["en", "te", "ta", "ml"], 50, seed=2024)
     routes = [entry.path.regions for entry in multi]
     assert len(set(routes)) == 50 and not set(routes) & paper

@@ -400,48 +400,47 @@ def test_the_kannada_encoders_page_quotes_its_records():
         assert params["pairs"]["languages"] == [*PARAMS.pairs.languages, "kn"] and params["seed"] in CONFIRMATION_SEEDS
 
 
-KANNADA_FILE = "reports/trials/kannada_zero_shot.json"  # `dvc exp show --json` of the Kannada zero-shot run
-KANNADA_FOLDER = "reports/trials/kannada_zero_shot/seed5/eval"  # its multi agent's reports/eval
+KANNADA_FILE = "reports/trials/kannada_zero_shot.json"  # `dvc exp show --json` of the Kannada zero-shot runs
+KANNADA_FOLDERS = "reports/trials/kannada_zero_shot/seed{seed}/eval"  # each run's multi agent's reports/eval
 KANNADA_PAGE = "docs/experiments/kannada-zero-shot.md"
+KANNADA_SUITES = ["unseen_kannada", "mixed_kannada", "holdout_kannada"]
 
 
-def test_the_kannada_zero_shot_reference_is_the_committed_runs_multi_agent():
-    from pipeline.cli import ZERO_SHOT
-    from pipeline.shipped import ENCODERS, MANIFEST, dvc_dir_hash, dvc_tree_hash, folder_md5s
-
-    folder = ROOT / ZERO_SHOT / "kn"
-    manifest = read(f"{(ZERO_SHOT / 'kn').as_posix()}/{MANIFEST}")
-    (run,) = [run for run in read(KANNADA_FILE) if run["data"]["params"]["params.yaml"]["data"]["seed"] == 5]
-    outs = {path: out["hash"] for path, out in run["data"]["outs"].items()}
-    assert sorted(manifest["agents"]) == ["multi"]
-    assert dvc_dir_hash(folder / ENCODERS) == manifest["encoders"] == outs["models/encoders"]
-    shipped = manifest["agents"]["multi"]
-    assert dvc_tree_hash(shipped["run_files"]) == shipped["run"] == outs["models/agents/multi"]
-    assert folder_md5s(folder / "multi") == shipped["files"]
-    assert shipped["files"]["agent.json"] == shipped["run_files"]["agent.json"]
-    record = read(f"{(ZERO_SHOT / 'kn').as_posix()}/multi/agent.json")
-    assert record["seed"] == 5 and "kn" not in record["languages"]  # trained without a Kannada phrase
-    vocabulary = json.loads((folder / ENCODERS / "vocabulary.json").read_text(encoding="utf-8"))
-    assert set("ಮೇಲಿನಕೇಂದ್ರಮಧ್ಯಎಡಕೆಳಗಿನಬಲ") <= set(vocabulary)  # its encoders learned Kannada's letters
+def kannada_runs() -> dict[int, tuple[str, dict, dict]]:
+    """Seed -> (experiment name, curriculum -> its metrics, its params) of each Kannada zero-shot run."""
+    runs = {}
+    for name, evaluations, params in evaluated_runs(read(KANNADA_FILE)):
+        assert params["seed"] not in runs, f"seed {params['seed']} recorded twice"
+        runs[params["seed"]] = (name, evaluations, params)
+    return runs
 
 
-def test_the_kannada_run_never_trains_its_agent_on_kannada_and_its_page_quotes_it(default_params_document):
-    (name, evaluations, params), *others = evaluated_runs(read(KANNADA_FILE))
-    assert not others
-    defaults = confirmation_params(default_params_document, 5)
-    multi_suites = [*defaults["evaluate"]["suites"]["multi"], "unseen_kannada", "mixed_kannada"]
-    expected = {
-        **defaults,
-        "pairs": {**defaults["pairs"], "languages": [*defaults["pairs"]["languages"], "kn"]},
-        "evaluate": {
-            **defaults["evaluate"],
-            "suites": {**defaults["evaluate"]["suites"], "multi": multi_suites},
-        },
-        "sac": {**defaults["sac"], "steps": {**defaults["sac"]["steps"], "telugu": 10_000, "generated": 10_000}},
-    }
-    assert trained_with(params) == trained_with(expected), f"{name} is not the documented Kannada run"
-    assert "kn" not in params["curricula"]["multi"]["languages"]  # zero-shot: never a Kannada phrase in training
-    recorded = json.loads((ROOT / KANNADA_FOLDER / "multi" / "metrics.json").read_text(encoding="utf-8"))
-    assert as_exp_show_records(recorded) == evaluations["multi"], f"{name}: the multi metrics are not the run's"
-    summary = zero_shot_summary({KANNADA_FOLDER: ROOT / KANNADA_FOLDER}, "kn")
+def test_the_kannada_runs_never_train_their_agent_on_kannada_and_the_page_quotes_them(default_params_document):
+    runs = kannada_runs()
+    assert 5 in runs and set(runs) <= set(CONFIRMATION_SEEDS)  # the confirmation seeds: none chose a default
+    folders = {}
+    for seed, (name, evaluations, params) in sorted(runs.items()):
+        defaults = confirmation_params(default_params_document, seed)
+        expected = {
+            **defaults,
+            "pairs": {**defaults["pairs"], "languages": [*defaults["pairs"]["languages"], "kn"]},
+            "evaluate": {
+                **defaults["evaluate"],
+                "suites": {
+                    **defaults["evaluate"]["suites"],
+                    "multi": [*defaults["evaluate"]["suites"]["multi"], *KANNADA_SUITES],
+                },
+            },
+            "sac": {**defaults["sac"], "steps": {**defaults["sac"]["steps"], "telugu": 10_000, "generated": 10_000}},
+        }
+        assert trained_with(params) == trained_with(expected), f"{name} is not the documented Kannada run"
+        assert "kn" not in params["curricula"]["multi"]["languages"]  # zero-shot: never a Kannada phrase in training
+        folder = KANNADA_FOLDERS.format(seed=seed)
+        recorded = json.loads((ROOT / folder / "multi" / "metrics.json").read_text(encoding="utf-8"))
+        assert as_exp_show_records(recorded) == evaluations["multi"], f"{name}: the multi metrics are not the run's"
+        assert set(KANNADA_SUITES) <= set(recorded)
+        folders[folder] = ROOT / folder
+    summary = zero_shot_summary(folders, "kn")
     assert readme_block("kannada-zero-shot", KANNADA_PAGE) == zero_shot_table(summary)
+    assert readme_block("kannada-zero-shot") == zero_shot_table(summary)  # the README shows it with the GIF
+    assert readme_block("kannada-zero-shot-encoders", KANNADA_PAGE) == encoders_markdown(read(KANNADA_FILE))

@@ -192,7 +192,7 @@ def _fly(args: argparse.Namespace) -> int:
             "curriculum trains every region and leg (--curriculum generated)",
             file=sys.stderr,
         )
-    print(f"flying the {record['algo']} agent of curriculum {curriculum!r} (seed {args.seed}): {path}")
+    print(f"flying the {record['algo']} agent of curriculum {curriculum!r} (env seed {args.seed}): {path}")
 
     def reached(step: int, waypoint) -> None:
         print(f"  step {step:4d}: reached {waypoint.text} ({waypoint.region}, {waypoint.language})")
@@ -212,7 +212,7 @@ def _fly(args: argparse.Namespace) -> int:
         f"{r.reward:.1f} (paper reading; strict reading {r.reward_strict:.1f})"
     )
     if args.gif is not None:
-        write_gif(flight_images(flight, path, f"{curriculum} agent, seed {args.seed}"), args.gif)
+        write_gif(flight_images(flight, path, f"{curriculum} agent, env seed {args.seed}"), args.gif)
         print(f"wrote {args.gif}")
     return 0 if r.success else 1
 

@@ -73,18 +73,18 @@ def _unread_languages(encoder_dir: Path, path) -> list[str]:
     return list(dict.fromkeys(w.language for w in path.waypoints if not vocabulary.covers(w.text)))
 
 
-def _agent_source(curriculum: str, path, chosen: bool):
+def _agent_source(curriculum: str, path, chosen: bool, shipping: dict[str, list[Path]]):
     """Where the agent that flies ``path`` is read from: ``curriculum``'s (your own run's, else the
     shipped one) unless its encoders cannot read ``path``; then a zero-shot reference agent of that
-    curriculum whose encoders can, or, when the user chose no curriculum, of any curriculum.
-    Returns ``(source, curriculum)``; ``source`` is None when there is no agent at all."""
+    curriculum whose encoders can, or, when the user chose no curriculum, of any curriculum
+    (``shipping``: :func:`_zero_shot_curricula`). Returns ``(source, curriculum)``; ``source`` is
+    None when there is no agent at all."""
     from pipeline.shipped import ENCODERS, AgentSource, agent_source
 
     source = agent_source(curriculum)
     unread = _unread_languages(source.encoder_dir, path) if source is not None and path is not None else []
     if not unread and (source is not None or path is None):
         return source, curriculum
-    shipping = _zero_shot_curricula()
     for candidate in [curriculum] + ([] if chosen else sorted(set(shipping) - {curriculum})):
         for folder in shipping.get(candidate, []):
             reference = AgentSource(folder / candidate, folder / ENCODERS, shipped=True)
@@ -110,16 +110,19 @@ def _load_agent(curriculum: str | None, path=None):
     chosen = curriculum is not None
     curriculum = curriculum or FLY_CURRICULUM
     try:
-        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()) | set(_zero_shot_curricula()))
+        shipping = _zero_shot_curricula()
+        curricula = sorted(set(load_params().curricula) | set(shipped_curricula()) | set(shipping))
     except ParamsError as error:
         return _error(error)
+    except (OSError, ValueError, KeyError) as error:  # a damaged manifest: a set-up error
+        return _error(f"cannot read the shipped agents' manifests ({error}); `git checkout models` restores them")
     if curriculum not in curricula:  # a name, never a path
         return _error(
             ValueError(
                 f"unknown curriculum {curriculum!r}; curricula (params.yaml, shipped agents): {', '.join(curricula)}"
             )
         )
-    source, curriculum = _agent_source(curriculum, path, chosen)
+    source, curriculum = _agent_source(curriculum, path, chosen, shipping)
     if source is None:
         return _error(
             f"no {curriculum} agent: neither your own run's (models/agents/{curriculum}) nor a shipped "

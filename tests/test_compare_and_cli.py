@@ -395,6 +395,16 @@ def test_a_chosen_curriculum_that_cannot_read_the_language_names_the_zero_shot_r
     assert "the encoders never learned Kannada (kn)" in err and "zero-shot reference agent: --curriculum multi" in err
 
 
+def test_a_damaged_zero_shot_manifest_is_a_set_up_error(project_folder, capsys):
+    from pipeline.cli import ZERO_SHOT
+
+    shutil.copytree(ROOT / ZERO_SHOT, project_folder / ZERO_SHOT)
+    (project_folder / ZERO_SHOT / "kn" / "shipped.json").write_text("{", encoding="utf-8")
+    assert main(["fly", KANNADA_INSTRUCTION]) == 2
+    err = capsys.readouterr().err
+    assert "cannot read the shipped agents' manifests" in err and "Traceback" not in err
+
+
 def test_an_own_run_takes_precedence_over_the_shipped_agent(project_folder):
     from pipeline.shipped import agent_source
 

@@ -61,16 +61,21 @@ def _zero_shot_curricula(root: Path = Path(".")) -> dict[str, list[Path]]:
     return found
 
 
-def _unread_languages(encoder_dir: Path, path) -> list[str]:
-    """The languages of ``path``'s phrases whose letters the encoders in ``encoder_dir`` never
-    learned (none when the encoders cannot be read: loading them says what is wrong)."""
+def _unread_languages(vocabulary, path) -> list[str]:
+    """The languages of ``path``'s phrases with letters ``vocabulary`` (the encoders') never saw."""
+    return list(dict.fromkeys(w.language for w in path.waypoints if not vocabulary.covers(w.text)))
+
+
+def _unread_by(encoder_dir: Path, path) -> list[str]:
+    """:func:`_unread_languages` of the encoders in ``encoder_dir`` (none when they cannot be read:
+    loading them says what is wrong)."""
     from pipeline.encoders import VOCABULARY_FILE, CharVocabulary
 
     try:
         vocabulary = CharVocabulary(json.loads((encoder_dir / VOCABULARY_FILE).read_text(encoding="utf-8")))
     except (OSError, ValueError):
         return []
-    return list(dict.fromkeys(w.language for w in path.waypoints if not vocabulary.covers(w.text)))
+    return _unread_languages(vocabulary, path)
 
 
 def _agent_source(curriculum: str, path, chosen: bool, shipping: dict[str, list[Path]]):
@@ -82,13 +87,13 @@ def _agent_source(curriculum: str, path, chosen: bool, shipping: dict[str, list[
     from pipeline.shipped import ENCODERS, AgentSource, agent_source
 
     source = agent_source(curriculum)
-    unread = _unread_languages(source.encoder_dir, path) if source is not None and path is not None else []
+    unread = _unread_by(source.encoder_dir, path) if source is not None and path is not None else []
     if not unread and (source is not None or path is None):
         return source, curriculum
     for candidate in [curriculum] + ([] if chosen else sorted(set(shipping) - {curriculum})):
         for folder in shipping.get(candidate, []):
             reference = AgentSource(folder / candidate, folder / ENCODERS, shipped=True)
-            if (reference.agent_dir / "model.zip").is_file() and not _unread_languages(reference.encoder_dir, path):
+            if (reference.agent_dir / "model.zip").is_file() and not _unread_by(reference.encoder_dir, path):
                 if unread:
                     names = default_lexicon().language_names
                     print(
@@ -170,12 +175,12 @@ def _fly(args: argparse.Namespace) -> int:
     lexicon = default_lexicon()
     names = lexicon.language_names
     # The encoders read a language only if they learned it: its letters stand for nothing to them otherwise.
-    unlearned = list(dict.fromkeys(w.language for w in path.waypoints if not guidance.model.vocabulary.covers(w.text)))
+    unlearned = _unread_languages(guidance.model.vocabulary, path)
     if unlearned:
         readers = [
             c
             for c, folders in _zero_shot_curricula().items()
-            if c != curriculum and any(not _unread_languages(folder / ENCODERS, path) for folder in folders)
+            if c != curriculum and any(not _unread_by(folder / ENCODERS, path) for folder in folders)
         ]
         return _error(
             f"the encoders never learned {', '.join(f'{names[c]} ({c})' for c in unlearned)}: their training pairs "

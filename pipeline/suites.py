@@ -215,7 +215,9 @@ def evaluation_suites(languages: Sequence[str], extra: Sequence[str], settings: 
         min(settings.ablation_episodes, holdout.episodes),
         generated=True,
     )
-    for name in drawn:  # after the holdout: the suites before them fly as without them
+    # After the holdout, so that the earlier suites keep their paths and episode seeds (the
+    # batches of the holdout's last flights can still change).
+    for name in drawn:
         suites[name] = Suite(
             name,
             suite_title(name),

@@ -543,10 +543,11 @@ def bench_evaluate(
     from pathlib import Path
 
     from pipeline.agents import load_agent, make_model
-    from pipeline.evaluation import curriculum_suites, fly_suites
+    from pipeline.evaluation import fly_suites
     from pipeline.guidance import Guidance
     from pipeline.machine import use_torch_threads
     from pipeline.policies import EPISODES_AT_ONCE, AgentPolicy
+    from pipeline.suites import curriculum_suites
     from pipeline.training_envs import make_training_env, monitored_env
 
     use_torch_threads()

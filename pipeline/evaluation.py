@@ -54,20 +54,14 @@ from tqdm import tqdm
 
 from pipeline.episodes import BatchPolicy, EpisodeResult, run_episodes
 from pipeline.lexicon import default_lexicon
-from pipeline.params import MAX_EPISODES_PER_PATH, HoldoutParams
+from pipeline.params import MAX_EPISODES_PER_PATH
 from pipeline.policies import ABLATIONS, EPISODES_AT_ONCE, AgentPolicy, TourPolicy, pilot_policy
 from pipeline.regions import grid_position
 from pipeline.reward import on_leg
 from pipeline.suites import (
     HOLDOUT,
     HOLDOUT_TITLE,
-    SEEN,
     SuitePath,
-    holdout_language,
-    holdout_suite,
-    seen_suite,
-    suite,
-    suite_entries,
     suite_title,
     through_bottom_sides,
 )
@@ -111,20 +105,6 @@ EPISODES_SCHEMA = pa.schema(
 def title(name: str) -> str:
     """A suite's title for tables and figures (the paper's, ``seen``'s, or the holdout suite's)."""
     return HOLDOUT_TITLE if name == HOLDOUT else suite_title(name)
-
-
-def curriculum_suites(
-    languages: Sequence[str], extra: Sequence[str], holdout: HoldoutParams | None = None
-) -> dict[str, list[SuitePath]]:
-    """``seen`` (the training paths in ``languages``), each suite of listed paths named in ``extra``,
-    then, given ``holdout`` (``evaluate.holdout``: its paths and seed), the :func:`holdout_suite` and
-    the suites of ``extra`` that write its routes in one language."""
-    drawn = [name for name in extra if holdout_language(name) is not None]
-    suites = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra if name not in drawn}}
-    if holdout is not None:
-        suites[HOLDOUT] = holdout_suite(languages, holdout.paths, holdout.seed)
-        suites.update({name: suite_entries(name, holdout) for name in drawn})
-    return suites
 
 
 def episode_seed(seed: int, path_number: int, episode: int) -> int:

@@ -195,35 +195,32 @@ class Suite:
     """Drawn with its own seed (the holdout suite), not one of the paper's: it has no paper numbers."""
 
 
-def evaluation_suites(languages: Sequence[str], extra: Sequence[str], settings: EvaluateParams) -> dict[str, Suite]:
-    """The suites an agent trained on ``languages`` flies: ``seen`` (its training paths), each of
-    ``extra`` with listed paths (the paper's, the zero-shot ones), then the generated holdout suite
-    (``evaluate.holdout``) and, after it, each of ``extra`` that writes its routes in one language,
-    each with its episode counts from the ``evaluate`` section."""
-    holdout = settings.holdout
+def curriculum_suites(
+    languages: Sequence[str], extra: Sequence[str], holdout: HoldoutParams | None = None
+) -> dict[str, list[SuitePath]]:
+    """``seen`` (the training paths in ``languages``), each suite of listed paths named in ``extra``,
+    then, given ``holdout`` (``evaluate.holdout``: its paths and seed), the :func:`holdout_suite` and
+    the suites of ``extra`` that write its routes in one language."""
     drawn = [name for name in extra if holdout_language(name) is not None]
-    fixed = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra if name not in drawn}}
-    suites = {
-        name: Suite(name, suite_title(name), entries, settings.episodes, settings.ablation_episodes, generated=False)
-        for name, entries in fixed.items()
-    }
-    suites[HOLDOUT] = Suite(
-        HOLDOUT,
-        HOLDOUT_TITLE,
-        holdout_suite(languages, holdout.paths, holdout.seed),
-        holdout.episodes,
-        min(settings.ablation_episodes, holdout.episodes),
-        generated=True,
-    )
-    # After the holdout, so that the earlier suites keep their paths and episode seeds (the
-    # batches of the holdout's last flights can still change).
-    for name in drawn:
-        suites[name] = Suite(
-            name,
-            suite_title(name),
-            suite_entries(name, holdout),
-            holdout.episodes,
-            min(settings.ablation_episodes, holdout.episodes),
-            generated=True,
-        )
+    suites = {SEEN: seen_suite(languages), **{name: suite(name) for name in extra if name not in drawn}}
+    if holdout is not None:
+        # After the holdout, so that the earlier suites keep their paths and episode seeds (the
+        # batches of the holdout's last flights can still change).
+        suites[HOLDOUT] = holdout_suite(languages, holdout.paths, holdout.seed)
+        suites.update({name: suite_entries(name, holdout) for name in drawn})
+    return suites
+
+
+def evaluation_suites(languages: Sequence[str], extra: Sequence[str], settings: EvaluateParams) -> dict[str, Suite]:
+    """The :func:`curriculum_suites` an agent trained on ``languages`` flies, each with its episode
+    counts from the ``evaluate`` section: the drawn ones (the holdout and its one-language
+    rewritings) as many as ``evaluate.holdout.episodes``."""
+    holdout = settings.holdout
+    suites = {}
+    for name, entries in curriculum_suites(languages, extra, holdout).items():
+        drawn = name == HOLDOUT or holdout_language(name) is not None
+        episodes = holdout.episodes if drawn else settings.episodes
+        title = HOLDOUT_TITLE if name == HOLDOUT else suite_title(name)
+        ablation_episodes = min(settings.ablation_episodes, episodes) if drawn else settings.ablation_episodes
+        suites[name] = Suite(name, title, entries, episodes, ablation_episodes, generated=drawn)
     return suites

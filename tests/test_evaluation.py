@@ -12,7 +12,6 @@ from pipeline.evaluation import (
     SLIP_STEPS,
     EpisodeRecord,
     PathKeeping,
-    curriculum_suites,
     episode_seed,
     episodes_table,
     fly_suites,
@@ -39,6 +38,7 @@ from pipeline.routes import is_demanding, is_valid_route
 from pipeline.suites import (
     HOLDOUT,
     SEEN,
+    curriculum_suites,
     holdout_suite,
     listed_suite_names,
     paper_average,

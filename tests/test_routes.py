@@ -49,9 +49,8 @@ def test_drawn_routes_are_distinct_new_and_half_demanding():
 
 
 def test_the_generated_curriculum_never_draws_an_evaluation_route():
-    from pipeline.evaluation import curriculum_suites
     from pipeline.params import GenerateParams, HoldoutParams
-    from pipeline.suites import HOLDOUT, evaluation_routes, route_generator, suite_names
+    from pipeline.suites import HOLDOUT, curriculum_suites, evaluation_routes, route_generator, suite_names
 
     holdout = HoldoutParams(paths=50, episodes=4, seed=2024)
     excluded = evaluation_routes(holdout)

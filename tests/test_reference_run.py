@@ -406,6 +406,26 @@ KANNADA_PAGE = "docs/experiments/kannada-zero-shot.md"
 KANNADA_SUITES = ["unseen_kannada", "mixed_kannada", "holdout_kannada"]
 
 
+def test_the_kannada_zero_shot_reference_is_the_committed_runs_multi_agent():
+    from pipeline.cli import ZERO_SHOT
+    from pipeline.shipped import ENCODERS, MANIFEST, dvc_dir_hash, dvc_tree_hash, folder_md5s
+
+    folder = ROOT / ZERO_SHOT / "kn"
+    manifest = read(f"{(ZERO_SHOT / 'kn').as_posix()}/{MANIFEST}")
+    (run,) = [run for run in read(KANNADA_FILE) if run["data"]["params"]["params.yaml"]["data"]["seed"] == 5]
+    outs = {path: out["hash"] for path, out in run["data"]["outs"].items()}
+    assert sorted(manifest["agents"]) == ["multi"]
+    assert dvc_dir_hash(folder / ENCODERS) == manifest["encoders"] == outs["models/encoders"]
+    shipped = manifest["agents"]["multi"]
+    assert dvc_tree_hash(shipped["run_files"]) == shipped["run"] == outs["models/agents/multi"]
+    assert folder_md5s(folder / "multi") == shipped["files"]
+    assert shipped["files"]["agent.json"] == shipped["run_files"]["agent.json"]
+    record = read(f"{(ZERO_SHOT / 'kn').as_posix()}/multi/agent.json")
+    assert record["seed"] == 5 and "kn" not in record["languages"]  # trained without a Kannada phrase
+    vocabulary = json.loads((folder / ENCODERS / "vocabulary.json").read_text(encoding="utf-8"))
+    assert set("ಮೇಲಿನಕೇಂದ್ರಮಧ್ಯಎಡಕೆಳಗಿನಬಲ") <= set(vocabulary)  # its encoders learned Kannada's letters
+
+
 def kannada_runs() -> dict[int, tuple[str, dict, dict]]:
     """Seed -> (experiment name, curriculum -> its metrics, its params) of each Kannada zero-shot run."""
     runs = {}

@@ -862,6 +862,35 @@ def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricul
     return "\n".join(lines)
 
 
+def algorithms_table(
+    summaries: Mapping[str, dict], algos: Mapping[str, str], curricula: Mapping[str, Sequence[str]]
+) -> str:
+    """For each of ``curricula`` (name -> its languages) and each suite of the first summary, one row
+    per :func:`per_path_summary` of ``summaries`` (label -> summary, each over its runs and paths,
+    all on the same paths): faithful success, success and the paper reading's reward, beside the
+    paper's average reward for that row's algorithm (``algos``: label -> algorithm; ``–`` where the
+    paper has none, as on the holdout). The paper's table for several algorithms, over seeds."""
+    lines = [
+        "| curriculum | suite | run | faithful | success | reward | the paper's reward |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    first = next(iter(summaries.values()))
+    for curriculum in curricula:
+        for name in _curricula(first)[curriculum]:
+            for label, summary in summaries.items():
+                entry = _curricula(summary).get(curriculum, {}).get(name)
+                if entry is None:
+                    raise CompareError(f"{label}: its {curriculum} agent did not fly {name}")
+                cells = [_estimate_cell(entry["faithful"]), _estimate_cell(entry["success"])]
+                cells.append(_estimate_cell(entry.get("reward"), spec=".1f"))
+                paper = None
+                if name == SEEN or name in listed_suite_names():
+                    paper = paper_average(name, curricula[curriculum], algos[label])
+                cells.append(_paper(paper))
+                lines.append(f"| {curriculum} | {name} | {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def checks_table(summary: dict) -> str:
     """The ablations and baselines of :func:`per_path_summary`, one row a suite: each one's rate, mean
     over runs and paths with its 95% stratified-bootstrap interval, beside the agent's faithful success

@@ -776,3 +776,32 @@ def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_put
         protocol_table(summary, "default", {"paper protocol": other.parent}, ["telugu"])
     with pytest.raises(CompareError, match="stage evaluate"):
         protocol_table(summary, "default", {"nothing": tmp_path / "nothing"}, ["telugu"])
+
+
+def test_the_algorithms_table_puts_each_algorithms_seeds_beside_the_papers_reward_for_it(tmp_path):
+    import pandas as pd
+
+    from pipeline.compare import algorithms_table
+
+    summaries = {}
+    for label, faithful in (("SAC, seeds 5-6", [1.0, 0.5]), ("PPO, seeds 5-6", [0.5, 0.0])):
+        runs = {}
+        for seed in (5, 6):
+            folder = paths_folder(tmp_path / label, f"seed{seed}", faithful, paths=["a", "b"])
+            rows = pd.read_csv(folder / "telugu" / "paths.csv")
+            seen = rows.head(1).assign(suite="seen", path="ఎగువ కేంద్రం, దిగువ కేంద్రం")
+            pd.concat([seen, rows]).assign(reward=10.0).to_csv(folder / "telugu" / "paths.csv", index=False)
+            runs[f"seed{seed}"] = folder
+        summaries[label] = per_path_summary(runs)
+    algos = {"SAC, seeds 5-6": "sac", "PPO, seeds 5-6": "ppo"}
+    lines = algorithms_table(summaries, algos, {"telugu": ["te"]}).splitlines()
+    assert lines[0].endswith("| reward | the paper's reward |") and len(lines) == 6
+    assert (
+        lines[2]
+        == "| telugu | seen | SAC, seeds 5-6 | 100% [100%, 100%] | 100% [100%, 100%] | 10.0 [10.0, 10.0] | 192.94 |"
+    )
+    assert lines[3].startswith("| telugu | seen | PPO, seeds 5-6 | 50% [") and lines[3].endswith("| -184.53 |")
+    assert lines[5].startswith("| telugu | holdout | PPO, seeds 5-6 | 25% [") and lines[5].endswith("| – |")
+    del summaries["PPO, seeds 5-6"]["telugu"]["holdout"]
+    with pytest.raises(CompareError, match="PPO, seeds 5-6: its telugu agent did not fly holdout"):
+        algorithms_table(summaries, algos, {"telugu": ["te"]})

@@ -14,6 +14,7 @@ from pipeline.compare import (
     CONFIRMATION_SEEDS,
     EMBEDDING_METRICS,
     CompareError,
+    algorithms_table,
     averages_markdown,
     checks_table,
     comparison_markdown,
@@ -181,8 +182,10 @@ def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_and
         seeds.setdefault(params["algo"], []).append(params["seed"])
     for algo, ran in seeds.items():
         assert sorted(ran) == list(range(len(ran))), f"{algo}: seeds 0, 1, ... once each, none left out: {ran}"
-    # An algorithm with no run of today's code is not in the headline, and the README says so.
-    missing = [a.upper() for a in ALGOS if a != committed["algo"] and a not in seeds]
+    # An algorithm with no run of today's code (development or confirmation seeds) is not in the
+    # headline, and the README says so.
+    confirmed = {params["algo"] for _, _, params in evaluated_runs(read(ALGORITHMS_CONFIRMATION_FILE))}
+    missing = [a.upper() for a in ALGOS if a != committed["algo"] and a not in seeds and a not in confirmed]
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     assert not missing or f"not yet run on this code: {', '.join(missing)}".lower() in readme.lower(), missing
 
@@ -328,6 +331,58 @@ def test_the_paper_protocol_folder_is_the_runs_and_stands_beside_the_headline():
     expected = paper_protocol_markdown()
     assert readme_block("paper-protocol", PAPER_PROTOCOL_PAGE) == expected
     assert readme_block("paper-protocol") == expected
+
+
+# `dvc exp show --json` of PPO and DDPG on the confirmation seeds: each seed's confirmation params
+# with the algorithm changed, its paper curricula evaluated (`evaluate@telugu evaluate@multi`).
+ALGORITHMS_CONFIRMATION_FILE = "reports/trials/algorithms_confirmation.json"
+ALGORITHMS_CONFIRMATION_FOLDERS = "reports/trials/algorithms_confirmation"  # <algo>/seed<N>/eval: each run's
+ALGORITHMS_CONFIRMATION_PAGE = "docs/experiments/algorithms-confirmation.md"
+
+
+def algorithms_confirmation_folders() -> dict[tuple[str, int], object]:
+    """(algorithm, seed) -> that run's reports/eval folder."""
+    folders = (ROOT / ALGORITHMS_CONFIRMATION_FOLDERS).glob("*/seed*/eval")
+    return {(folder.parent.parent.name, int(folder.parent.name[4:])): folder for folder in folders}
+
+
+def algorithms_confirmation_markdown() -> str:
+    """The other algorithms beside SAC: the confirmation run over its five seeds, SAC over the other
+    algorithms' seeds (the same encoders and paths), and each other algorithm over its seeds."""
+    paper_curricula = {name: languages for name, languages in PARAMS.curricula.items() if name not in PARAMS.generated}
+    by_algo: dict[str, dict[int, object]] = {}
+    for (algo, seed), folder in algorithms_confirmation_folders().items():
+        by_algo.setdefault(algo, {})[seed] = folder
+    sac = {int(label.split("/")[-2][4:]): folder for label, folder in confirmation_folders().items()}
+    seeds = sorted({seed for runs in by_algo.values() for seed in runs})
+    summaries = {"SAC, seeds 5-9": per_path_summary(confirmation_folders())}
+    algos = {"SAC, seeds 5-9": "sac"}
+    for algo, runs in [
+        ("sac", {seed: sac[seed] for seed in seeds}),
+        *sorted(by_algo.items(), key=lambda a: ALGOS.index(a[0])),
+    ]:
+        label = f"{algo.upper()}, seed{'s' * (len(runs) > 1)} {', '.join(map(str, sorted(runs)))}"
+        summaries[label] = per_path_summary({f"seed{seed}": runs[seed] for seed in sorted(runs)})
+        algos[label] = algo
+    return algorithms_table(summaries, algos, paper_curricula)
+
+
+def test_the_other_algorithms_confirmation_runs_are_the_confirmation_params_with_only_the_algo_changed(
+    default_params_document,
+):
+    runs = evaluated_runs(read(ALGORITHMS_CONFIRMATION_FILE))
+    folders = algorithms_confirmation_folders()
+    assert sorted(folders) == sorted((params["algo"], params["seed"]) for _, _, params in runs)
+    for name, evaluations, params in runs:
+        assert params["algo"] != default_params_document["algo"], f"{name} is the default algorithm's"
+        expected = {**confirmation_params(default_params_document, params["seed"]), "algo": params["algo"]}
+        assert trained_with(params) == trained_with(expected), f"{name} differs in more than the algorithm"
+        assert set(evaluations) == {name for name in PARAMS.curricula if name not in PARAMS.generated}
+        for curriculum, metrics in evaluations.items():
+            file = folders[(params["algo"], params["seed"])] / curriculum / "metrics.json"
+            recorded = json.loads(file.read_text(encoding="utf-8"))
+            assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
+    assert readme_block("algorithms-confirmation", ALGORITHMS_CONFIRMATION_PAGE) == algorithms_confirmation_markdown()
 
 
 EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments

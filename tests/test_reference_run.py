@@ -383,6 +383,10 @@ def test_the_other_algorithms_confirmation_runs_are_the_confirmation_params_with
             recorded = json.loads(file.read_text(encoding="utf-8"))
             assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
     assert readme_block("algorithms-confirmation", ALGORITHMS_CONFIRMATION_PAGE) == algorithms_confirmation_markdown()
+    for algo in {algo for algo, _ in folders}:  # each algorithm's paper suites path by path, over its seeds
+        runs = {f"seed{seed}": folder for (a, seed), folder in sorted(folders.items()) if a == algo}
+        expected = paper_tables(per_path_summary(runs))
+        assert readme_block(f"algorithms-confirmation-paper-{algo}", ALGORITHMS_CONFIRMATION_PAGE) == expected
 
 
 EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments

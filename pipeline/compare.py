@@ -874,6 +874,8 @@ def algorithms_table(
         "| curriculum | suite | run | faithful | success | reward | the paper's reward |",
         "|---|---|---|---:|---:|---:|---:|",
     ]
+    if not summaries:
+        raise CompareError("no summaries given: one per algorithm's runs (per_path_summary)")
     first = next(iter(summaries.values()))
     for curriculum in curricula:
         for name in _curricula(first)[curriculum]:

@@ -805,3 +805,5 @@ def test_the_algorithms_table_puts_each_algorithms_seeds_beside_the_papers_rewar
     del summaries["PPO, seeds 5-6"]["telugu"]["holdout"]
     with pytest.raises(CompareError, match="PPO, seeds 5-6: its telugu agent did not fly holdout"):
         algorithms_table(summaries, algos, {"telugu": ["te"]})
+    with pytest.raises(CompareError, match="no summaries given"):
+        algorithms_table({}, algos, {"telugu": ["te"]})

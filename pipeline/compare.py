@@ -836,6 +836,12 @@ def run_suites(folder: Path, curriculum: str) -> dict[str, dict]:
         raise CompareError(f"cannot read {base}'s metrics (stage evaluate makes them): {error}") from None
 
 
+def _summary_cells(entry: dict) -> list[str]:
+    """A suite of :func:`per_path_summary` as table cells: faithful success, success, reward."""
+    cells = [_estimate_cell(entry["faithful"]), _estimate_cell(entry["success"])]
+    return cells + [_estimate_cell(entry.get("reward"), spec=".1f")]
+
+
 def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricula: Sequence[str]) -> str:
     """For each of ``curricula`` and each suite of :func:`per_path_summary` but ``seen``, the summary's
     row (called ``label``: over its runs and paths) beside each of ``runs`` (label -> a run's
@@ -850,9 +856,7 @@ def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricul
         for name, entry in _curricula(summary)[curriculum].items():
             if name == SEEN:
                 continue
-            cells = [_estimate_cell(entry["faithful"]), _estimate_cell(entry["success"])]
-            cells.append(_estimate_cell(entry.get("reward"), spec=".1f"))
-            lines.append(f"| {curriculum} | {name} | {label} | " + " | ".join(cells) + " |")
+            lines.append(f"| {curriculum} | {name} | {label} | " + " | ".join(_summary_cells(entry)) + " |")
             for run, suites in flown.items():
                 if name not in suites:
                     raise CompareError(f"{run}: its {curriculum} agent did not fly {name}")
@@ -870,12 +874,12 @@ def algorithms_table(
     all on the same paths): faithful success, success and the paper reading's reward, beside the
     paper's average reward for that row's algorithm (``algos``: label -> algorithm; ``–`` where the
     paper has none, as on the holdout). The paper's table for several algorithms, over seeds."""
+    if not summaries:
+        raise CompareError("no summaries given: one per algorithm's runs (per_path_summary)")
     lines = [
         "| curriculum | suite | run | faithful | success | reward | the paper's reward |",
         "|---|---|---|---:|---:|---:|---:|",
     ]
-    if not summaries:
-        raise CompareError("no summaries given: one per algorithm's runs (per_path_summary)")
     first = next(iter(summaries.values()))
     for curriculum in curricula:
         for name in _curricula(first)[curriculum]:
@@ -883,8 +887,7 @@ def algorithms_table(
                 entry = _curricula(summary).get(curriculum, {}).get(name)
                 if entry is None:
                     raise CompareError(f"{label}: its {curriculum} agent did not fly {name}")
-                cells = [_estimate_cell(entry["faithful"]), _estimate_cell(entry["success"])]
-                cells.append(_estimate_cell(entry.get("reward"), spec=".1f"))
+                cells = _summary_cells(entry)
                 paper = None
                 if name == SEEN or name in listed_suite_names():
                     paper = paper_average(name, curricula[curriculum], algos[label])

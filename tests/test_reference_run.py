@@ -4,6 +4,7 @@ quotes them and the seed summary exactly (values are not checked: they are what 
 import itertools
 import json
 import re
+from collections.abc import Iterable
 
 import numpy as np
 import pytest
@@ -346,6 +347,14 @@ def algorithms_confirmation_folders() -> dict[tuple[str, int], object]:
     return {(folder.parent.parent.name, int(folder.parent.name[4:])): folder for folder in folders}
 
 
+def seeds_label(seeds: Iterable[int]) -> str:
+    """``seeds 5-9`` for a run of three or more consecutive seeds, else ``seeds 5, 6`` or ``seed 5``."""
+    seeds = sorted(seeds)
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}"
+
+
 def algorithms_confirmation_markdown() -> str:
     """The other algorithms beside SAC: the confirmation run over its five seeds, SAC over the other
     algorithms' seeds (the same encoders and paths), and each other algorithm over its seeds."""
@@ -355,13 +364,12 @@ def algorithms_confirmation_markdown() -> str:
         by_algo.setdefault(algo, {})[seed] = folder
     sac = {int(label.split("/")[-2][4:]): folder for label, folder in confirmation_folders().items()}
     seeds = sorted({seed for runs in by_algo.values() for seed in runs})
-    summaries = {"SAC, seeds 5-9": per_path_summary(confirmation_folders())}
-    algos = {"SAC, seeds 5-9": "sac"}
-    for algo, runs in [
-        ("sac", {seed: sac[seed] for seed in seeds}),
-        *sorted(by_algo.items(), key=lambda a: ALGOS.index(a[0])),
-    ]:
-        label = f"{algo.upper()}, seed{'s' * (len(runs) > 1)} {', '.join(map(str, sorted(runs)))}"
+    everyone = f"SAC, {seeds_label(sac)}"
+    summaries = {everyone: per_path_summary(confirmation_folders())}
+    algos = {everyone: "sac"}
+    same_seeds = [("sac", {seed: sac[seed] for seed in seeds})] if seeds != sorted(sac) else []  # else the row above
+    for algo, runs in [*same_seeds, *sorted(by_algo.items(), key=lambda a: ALGOS.index(a[0]))]:
+        label = f"{algo.upper()}, {seeds_label(runs)}"
         summaries[label] = per_path_summary({f"seed{seed}": runs[seed] for seed in sorted(runs)})
         algos[label] = algo
     return algorithms_table(summaries, algos, paper_curricula)

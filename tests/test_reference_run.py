@@ -15,6 +15,8 @@ from pipeline.compare import (
     CONFIRMATION_SEEDS,
     EMBEDDING_METRICS,
     CompareError,
+    _name_and_params,
+    _runs,
     algorithms_table,
     averages_markdown,
     checks_table,
@@ -345,6 +347,17 @@ def algorithms_confirmation_folders() -> dict[tuple[str, int], object]:
     """(algorithm, seed) -> that run's reports/eval folder."""
     folders = (ROOT / ALGORITHMS_CONFIRMATION_FOLDERS).glob("*/seed*/eval")
     return {(folder.parent.parent.name, int(folder.parent.name[4:])): folder for folder in folders}
+
+
+def test_the_other_algorithms_fly_the_confirmation_runs_frames_and_pairs_on_any_machine():
+    """The same seed makes the same frames and pairs byte for byte, on the Intel Xeon of the
+    confirmation run and on another CPU (the encoders' floating point may differ with the CPU)."""
+    confirmation = {_name_and_params(run)[1]["seed"]: run["data"]["outs"] for run in _runs(read(CONFIRMATION_FILE))}
+    for run in _runs(read(ALGORITHMS_CONFIRMATION_FILE)):
+        name, params = _name_and_params(run)
+        for data in ("data/raw", "data/pairs"):
+            made, confirmed = run["data"]["outs"][data]["hash"], confirmation[params["seed"]][data]["hash"]
+            assert made == confirmed, f"{name}'s {data} is not the confirmation run's seed {params['seed']}'s"
 
 
 def seeds_label(seeds: Iterable[int]) -> str:

@@ -370,7 +370,7 @@ def seeds_label(seeds: Iterable[int]) -> str:
 
 def algorithms_confirmation_markdown() -> str:
     """The other algorithms beside SAC: the confirmation run over its five seeds, SAC over the other
-    algorithms' seeds (the same encoders and paths), and each other algorithm over its seeds."""
+    algorithms' seeds (the same frames, pairs and paths), and each other algorithm over its seeds."""
     paper_curricula = {name: languages for name, languages in PARAMS.curricula.items() if name not in PARAMS.generated}
     by_algo: dict[str, dict[int, object]] = {}
     for (algo, seed), folder in algorithms_confirmation_folders().items():

@@ -369,21 +369,17 @@ def seeds_label(seeds: Iterable[int]) -> str:
 
 
 def algorithms_confirmation_markdown() -> str:
-    """The other algorithms beside SAC: the confirmation run over its five seeds, SAC over each other
-    algorithm's seeds where they are fewer (the same frames, pairs and paths), and each other
-    algorithm over its seeds."""
+    """The other algorithms beside SAC: the confirmation run over its five seeds, and each other
+    algorithm over its seeds (the same frames, pairs and paths)."""
     paper_curricula = {name: languages for name, languages in PARAMS.curricula.items() if name not in PARAMS.generated}
     by_algo: dict[str, dict[int, object]] = {}
     for (algo, seed), folder in algorithms_confirmation_folders().items():
         by_algo.setdefault(algo, {})[seed] = folder
-    sac = {int(label.split("/")[-2][4:]): folder for label, folder in confirmation_folders().items()}
-    everyone = f"SAC, {seeds_label(sac)}"
+    sac_seeds = [int(label.split("/")[-2][4:]) for label in confirmation_folders()]
+    everyone = f"SAC, {seeds_label(sac_seeds)}"
     summaries = {everyone: per_path_summary(confirmation_folders())}
     algos = {everyone: "sac"}
-    # all five seeds: the row above
-    fewer_seeds = sorted({tuple(sorted(runs)) for runs in by_algo.values()} - {tuple(sorted(sac))})
-    same_seeds = [("sac", {seed: sac[seed] for seed in seeds}) for seeds in fewer_seeds]
-    for algo, runs in [*same_seeds, *sorted(by_algo.items(), key=lambda a: ALGOS.index(a[0]))]:
+    for algo, runs in sorted(by_algo.items(), key=lambda a: ALGOS.index(a[0])):
         label = f"{algo.upper()}, {seeds_label(runs)}"
         summaries[label] = per_path_summary({f"seed{seed}": runs[seed] for seed in sorted(runs)})
         algos[label] = algo

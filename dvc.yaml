@@ -4,27 +4,25 @@ stages:
   collect:
     cmd: python -m pipeline.stages.collect
     deps:
-      - pipeline/terrain.py
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/grid
+      - pipeline/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/outputs.py
+      - pipeline/core/processes.py
+      - pipeline/embedding/datasets.py
+      - pipeline/lander/env.py
+      - pipeline/lander/episodes.py
+      - pipeline/lander/pilot.py
+      - pipeline/lander/render.py
+      - pipeline/lander/reward.py
+      - pipeline/lander/terrain.py
+      - pipeline/language/lexicon.py
+      - pipeline/language/suites.py
       - pipeline/stages/__init__.py
       - pipeline/stages/collect.py
-      - pipeline/stages/outputs.py
-      - pipeline/processes.py
-      - pipeline/__init__.py
-      - pipeline/env.py
-      - pipeline/reward.py
-      - pipeline/render.py
-      - pipeline/pilot.py
-      - pipeline/regions.py
-      - pipeline/routes.py
-      - pipeline/lexicon.py
-      - pipeline/suites.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/data/lexicon.json
-      - pipeline/data/suites.json
-      - pipeline/episodes.py
-      - pipeline/algorithms.py
+      - pipeline/language/lexicon.json
+      - pipeline/language/suites.json
     params:
       - seed
       - collect.episodes
@@ -35,26 +33,24 @@ stages:
       - collect.routes
     outs:
       - data/raw:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   pairs:
     cmd: python -m pipeline.stages.pairs
     deps:
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/grid
+      - pipeline/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/outputs.py
+      - pipeline/core/processes.py
+      - pipeline/embedding/datasets.py
+      - pipeline/language/lexicon.py
+      - pipeline/language/suites.py
       - pipeline/stages/__init__.py
       - pipeline/stages/pairs.py
-      - pipeline/stages/outputs.py
-      - pipeline/processes.py
-      - pipeline/lexicon.py
-      - pipeline/regions.py
-      - pipeline/routes.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/data/lexicon.json
-      - pipeline/__init__.py
-      - pipeline/suites.py
+      - pipeline/language/lexicon.json
       - data/raw/frames.parquet
-      - pipeline/algorithms.py
     params:
       - seed
       - pairs.languages
@@ -62,27 +58,23 @@ stages:
       - pairs.split
     outs:
       - data/pairs:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   data_report:
     cmd: python -m pipeline.stages.data_report
     deps:
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/grid
+      - pipeline/language
+      - pipeline/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/outputs.py
+      - pipeline/core/processes.py
+      - pipeline/embedding/datasets.py
       - pipeline/stages/__init__.py
       - pipeline/stages/data_report.py
-      - pipeline/stages/outputs.py
-      - pipeline/processes.py
-      - pipeline/fonts.py
-      - pipeline/lexicon.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/__init__.py
-      - pipeline/regions.py
-      - pipeline/routes.py
-      - pipeline/suites.py
       - data/raw
       - data/pairs
-      - pipeline/algorithms.py
     params:
       - seed
       - pairs.languages
@@ -90,29 +82,27 @@ stages:
     outs:
       - reports/data:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   train_encoders:
     cmd: python -m pipeline.stages.train_encoders
     deps:
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/grid
+      - pipeline/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/machine.py
+      - pipeline/core/outputs.py
+      - pipeline/core/processes.py
+      - pipeline/embedding/datasets.py
+      - pipeline/embedding/encoders.py
+      - pipeline/lander/render.py
+      - pipeline/language/lexicon.py
+      - pipeline/language/suites.py
       - pipeline/stages/__init__.py
       - pipeline/stages/train_encoders.py
-      - pipeline/stages/outputs.py
-      - pipeline/processes.py
-      - pipeline/machine.py
-      - pipeline/encoders.py
-      - pipeline/lexicon.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/__init__.py
-      - pipeline/regions.py
-      - pipeline/routes.py
-      - pipeline/render.py
-      - pipeline/suites.py
       - data/raw
       - data/pairs
-      - pipeline/algorithms.py
     params:
       - seed
       - encoders.embedding_dim
@@ -124,82 +114,66 @@ stages:
       - encoders.patience
     outs:
       - models/encoders:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - reports/encoders:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   embedding_report:
     cmd: python -m pipeline.stages.embedding_report
     deps:
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/grid
+      - pipeline/language
+      - pipeline/__init__.py
+      - pipeline/core/errors.py
+      - pipeline/core/machine.py
+      - pipeline/core/outputs.py
+      - pipeline/core/processes.py
+      - pipeline/embedding/datasets.py
+      - pipeline/embedding/encoders.py
+      - pipeline/lander/render.py
+      - pipeline/results/plots.py
       - pipeline/stages/__init__.py
       - pipeline/stages/embedding_report.py
-      - pipeline/stages/outputs.py
-      - pipeline/processes.py
-      - pipeline/machine.py
-      - pipeline/encoders.py
-      - pipeline/fonts.py
-      - pipeline/lexicon.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/__init__.py
-      - pipeline/plots.py
-      - pipeline/regions.py
-      - pipeline/routes.py
-      - pipeline/render.py
-      - pipeline/suites.py
       - data/raw
       - data/pairs
       - models/encoders
-      - pipeline/algorithms.py
     params:
       - seed
       - pairs.languages
     outs:
       - reports/embeddings:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   # One stage for the three curricula: they train at once, one process each (on two cores, 3 in
   # about the wall time of 1.5 one after the other); `dvc repro` runs one stage at a time.
   train_agent:
     cmd: python -m pipeline.stages.train_agent
     deps:
-      - pipeline/terrain.py
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/core
+      - pipeline/grid
+      - pipeline/lander
+      - pipeline/__init__.py
+      - pipeline/embedding/encoders.py
+      - pipeline/embedding/guidance.py
+      - pipeline/evaluation/plan.py
+      - pipeline/evaluation/policies.py
+      - pipeline/language/lexicon.py
+      - pipeline/language/suites.py
       - pipeline/stages/__init__.py
       - pipeline/stages/train_agent.py
-      - pipeline/stages/outputs.py
-      - pipeline/integrity.py
-      - pipeline/processes.py
-      - pipeline/shipped.py
-      - pipeline/agents.py
-      - pipeline/workers.py
-      - pipeline/pilot.py
-      - pipeline/shaping.py
-      - pipeline/guidance.py
-      - pipeline/machine.py
-      - pipeline/episodes.py
-      - pipeline/encoders.py
-      - pipeline/env.py
-      - pipeline/reward.py
-      - pipeline/render.py
-      - pipeline/regions.py
-      - pipeline/routes.py
-      - pipeline/lexicon.py
-      - pipeline/suites.py
-      - pipeline/params.py
-      - pipeline/data/lexicon.json
-      - pipeline/data/suites.json
-      - pipeline/__init__.py
+      - pipeline/training/agents.py
+      - pipeline/training/callbacks.py
+      - pipeline/training/checkpoints.py
+      - pipeline/training/envs.py
+      - pipeline/training/warmup.py
+      - pipeline/training/workers.py
+      - pipeline/language/lexicon.json
+      - pipeline/language/suites.json
       - models/encoders
-      - pipeline/algorithms.py
-      - pipeline/callbacks.py
-      - pipeline/checkpoints.py
-      - pipeline/policies.py
-      - pipeline/training_envs.py
-      - pipeline/warmup.py
     params:
       - seed
       - algo
@@ -211,120 +185,85 @@ stages:
       - ${algo}   # the selected algorithm's section only: `-S ppo.n_envs=8` leaves SAC agents up to date
     outs:
       - models/agents/telugu:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - models/agents/multi:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - models/agents/generated:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - reports/training/telugu:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - reports/training/multi:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - reports/training/generated:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   evaluate:
-    matrix:
-      curriculum: [telugu, multi, generated]
-    cmd: python -m pipeline.stages.evaluate ${item.curriculum}
-    deps:
-      - pipeline/terrain.py
-      - pipeline/errors.py
-      - pipeline/stages/__init__.py
-      - pipeline/stages/evaluate.py
-      - pipeline/stages/outputs.py
-      - pipeline/integrity.py
-      - pipeline/processes.py
-      - pipeline/shipped.py
-      - pipeline/evaluation.py
-      - pipeline/parting.py
-      - pipeline/routes.py
-      - pipeline/agents.py
-      - pipeline/workers.py
-      - pipeline/machine.py
-      - pipeline/shaping.py
-      - pipeline/guidance.py
-      - pipeline/episodes.py
-      - pipeline/encoders.py
-      - pipeline/env.py
-      - pipeline/reward.py
-      - pipeline/render.py
-      - pipeline/pilot.py
-      - pipeline/regions.py
-      - pipeline/lexicon.py
-      - pipeline/suites.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/data/lexicon.json
-      - pipeline/data/suites.json
-      - pipeline/__init__.py
-      - models/encoders
-      - models/agents/${item.curriculum}
-      - pipeline/algorithms.py
-      - pipeline/policies.py
-      - pipeline/training_envs.py
-      - pipeline/warmup.py
-    params:
-      - seed
-      - curricula.${item.curriculum}
-      - evaluate
-    outs:
-      - reports/eval/${item.curriculum}:
-          cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
-      - data/eval/${item.curriculum}:
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+    foreach: ${curricula}  # one stage per curriculum of params.yaml: evaluate@telugu, ...
+    do:
+      cmd: python -m pipeline.stages.evaluate ${key}
+      deps:
+        - pipeline/config
+        - pipeline/core
+        - pipeline/embedding
+        - pipeline/grid
+        - pipeline/lander
+        - pipeline/__init__.py
+        - pipeline/evaluation/evaluate.py
+        - pipeline/evaluation/layout.py
+        - pipeline/evaluation/parting.py
+        - pipeline/evaluation/plan.py
+        - pipeline/evaluation/policies.py
+        - pipeline/language/lexicon.py
+        - pipeline/language/suites.py
+        - pipeline/stages/__init__.py
+        - pipeline/stages/evaluate.py
+        - pipeline/training/agents.py
+        - pipeline/training/warmup.py
+        - pipeline/language/lexicon.json
+        - pipeline/language/suites.json
+        - models/encoders
+        - models/agents/${key}
+      params:
+        - seed
+        - curricula.${key}
+        - evaluate
+      outs:
+        - reports/eval/${key}:
+            cache: false
+            persist: true  # the stage swaps it in whole (pipeline.core.outputs)
+        - data/eval/${key}:
+            persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
   report:
     cmd: python -m pipeline.stages.report
     deps:
-      - pipeline/terrain.py
-      - pipeline/errors.py
+      - pipeline/config
+      - pipeline/core
+      - pipeline/embedding
+      - pipeline/grid
+      - pipeline/lander
+      - pipeline/language
+      - pipeline/__init__.py
+      - pipeline/evaluation/evaluate.py
+      - pipeline/evaluation/flight.py
+      - pipeline/evaluation/layout.py
+      - pipeline/evaluation/parting.py
+      - pipeline/evaluation/plan.py
+      - pipeline/evaluation/policies.py
+      - pipeline/results/plots.py
       - pipeline/stages/__init__.py
       - pipeline/stages/report.py
-      - pipeline/stages/evaluate.py
-      - pipeline/stages/outputs.py
-      - pipeline/integrity.py
-      - pipeline/processes.py
-      - pipeline/shipped.py
-      - pipeline/flight.py
-      - pipeline/plots.py
-      - pipeline/fonts.py
-      - pipeline/evaluation.py
-      - pipeline/parting.py
-      - pipeline/routes.py
-      - pipeline/agents.py
-      - pipeline/workers.py
-      - pipeline/machine.py
-      - pipeline/shaping.py
-      - pipeline/guidance.py
-      - pipeline/episodes.py
-      - pipeline/encoders.py
-      - pipeline/env.py
-      - pipeline/reward.py
-      - pipeline/render.py
-      - pipeline/regions.py
-      - pipeline/lexicon.py
-      - pipeline/suites.py
-      - pipeline/params.py
-      - pipeline/datasets.py
-      - pipeline/data/lexicon.json
-      - pipeline/data/suites.json
-      - pipeline/__init__.py
-      - pipeline/pilot.py
+      - pipeline/training/agents.py
+      - pipeline/training/warmup.py
       - models/encoders
       - models/agents
       - reports/eval
       - data/eval
       - reports/training
       - reports/embeddings/metrics.json
-      - pipeline/algorithms.py
-      - pipeline/policies.py
-      - pipeline/training_envs.py
-      - pipeline/warmup.py
     params:
       - seed
       - algo
@@ -336,10 +275,10 @@ stages:
     outs:
       - reports/README.md:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
       - reports/figures:
           cache: false
-          persist: true  # the stage swaps it in whole (pipeline.stages.outputs)
+          persist: true  # the stage swaps it in whole (pipeline.core.outputs)
 
 metrics:
   # The headline first: `dvc metrics show reports/eval/*/success.json reports/eval/*/faithful.json`

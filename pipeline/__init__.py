@@ -12,6 +12,6 @@ MAX_EPISODE_STEPS = 1000  # LunarLander's own time limit
 if "GuidedLunarLander-v0" not in gymnasium.registry:
     gymnasium.register(
         id="GuidedLunarLander-v0",
-        entry_point="pipeline.env:GuidedLunarLander",
+        entry_point="pipeline.lander.env:GuidedLunarLander",
         max_episode_steps=MAX_EPISODE_STEPS,
     )

@@ -8,11 +8,11 @@ import os
 import sys
 from pathlib import Path
 
-from pipeline.lexicon import InstructionError, default_lexicon
+from pipeline.language.lexicon import InstructionError, default_lexicon
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from pipeline.bench import bench_agents, bench_encoders, bench_env, bench_evaluate
+    from pipeline.results.bench import bench_agents, bench_encoders, bench_env, bench_evaluate
 
     if args.what == "env":
         print(bench_env(steps=args.steps, rounds=args.rounds, seed=args.seed))
@@ -26,13 +26,13 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _pilot(args: argparse.Namespace) -> int:
-    from pipeline.evaluation import route_length_table
-    from pipeline.pilot import pilot_success_table
+    from pipeline.evaluation.evaluate import route_length_table
+    from pipeline.lander.pilot import pilot_success_table
 
     if args.terrain:
         import gymnasium as gym
 
-        from pipeline.terrain import room_table
+        from pipeline.lander.terrain import room_table
 
         env = gym.make("GuidedLunarLander-v0")
         print(room_table(env, range(args.seeds)))
@@ -52,7 +52,7 @@ FLY_CURRICULUM = "generated"  # the agent that follows new instructions
 
 def _zero_shot_curricula(root: Path = Path(".")) -> dict[str, list[Path]]:
     """Curriculum -> the zero-shot reference folders (``models/zero_shot/<language>``) that ship it."""
-    from pipeline.shipped import MANIFEST
+    from pipeline.training.shipped import MANIFEST
 
     found: dict[str, list[Path]] = {}
     for folder in sorted((root / ZERO_SHOT).glob(f"*/{MANIFEST}")):
@@ -69,7 +69,7 @@ def _unread_languages(vocabulary, path) -> list[str]:
 def _unread_by(encoder_dir: Path, path) -> list[str]:
     """:func:`_unread_languages` of the encoders in ``encoder_dir`` (none when they cannot be read:
     loading them says what is wrong)."""
-    from pipeline.encoders import VOCABULARY_FILE, CharVocabulary
+    from pipeline.embedding.encoders import VOCABULARY_FILE, CharVocabulary
 
     try:
         vocabulary = CharVocabulary(json.loads((encoder_dir / VOCABULARY_FILE).read_text(encoding="utf-8")))
@@ -84,7 +84,7 @@ def _agent_source(curriculum: str, path, chosen: bool, shipping: dict[str, list[
     curriculum whose encoders can, or, when the user chose no curriculum, of any curriculum
     (``shipping``: :func:`_zero_shot_curricula`). Returns ``(source, curriculum)``; ``source`` is
     None when there is no agent at all."""
-    from pipeline.shipped import ENCODERS, AgentSource, agent_source
+    from pipeline.training.shipped import ENCODERS, AgentSource, agent_source
 
     source = agent_source(curriculum)
     unread = _unread_by(source.encoder_dir, path) if source is not None and path is not None else []
@@ -109,8 +109,8 @@ def _load_agent(curriculum: str | None, path=None):
     record, guidance, curriculum)``, its source printed; for an instruction ``path`` its encoders
     cannot read, a zero-shot reference agent that can (``ZERO_SHOT``); or, for an unknown curriculum
     or a missing or damaged agent, the exit status of the error printed."""
-    from pipeline.params import ParamsError, load_params
-    from pipeline.shipped import shipped_curricula
+    from pipeline.config.params import ParamsError, load_params
+    from pipeline.training.shipped import shipped_curricula
 
     chosen = curriculum is not None
     curriculum = curriculum or FLY_CURRICULUM
@@ -133,7 +133,7 @@ def _load_agent(curriculum: str | None, path=None):
             f"no {curriculum} agent: neither your own run's (models/agents/{curriculum}) nor a shipped "
             f"one; `dvc repro train_agent` makes it"
         )
-    from pipeline.agents import load_agent
+    from pipeline.training.agents import load_agent
 
     try:
         model, record, guidance = load_agent(source.agent_dir, source.encoder_dir)
@@ -143,9 +143,16 @@ def _load_agent(curriculum: str | None, path=None):
     return model, record, guidance, curriculum
 
 
+def _gif_file(text: str) -> Path:
+    """``--gif``'s argument as an absolute path; one that ends in a separator names a folder."""
+    if text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(f"{text!r} names a folder; name a file in it, e.g. {text}flight.gif")
+    return Path(text).absolute()
+
+
 def _gif_problem(gif: Path) -> str | None:
     """Why the GIF cannot be written at ``gif`` (checked before flying), or None."""
-    from pipeline.lexicon import quoted
+    from pipeline.language.lexicon import quoted
 
     if gif.is_dir():
         return f"{quoted(str(gif))} is a folder; name a file in it, e.g. {gif / 'flight.gif'}"
@@ -169,8 +176,8 @@ def _fly(args: argparse.Namespace) -> int:
     if isinstance(loaded, int):
         return loaded
     model, record, guidance, curriculum = loaded
-    from pipeline.flight import flight_images, fly, untrained_parts, write_gif
-    from pipeline.shipped import ENCODERS
+    from pipeline.evaluation.flight import flight_images, fly, untrained_parts, write_gif
+    from pipeline.training.shipped import ENCODERS
 
     lexicon = default_lexicon()
     names = lexicon.language_names
@@ -226,7 +233,7 @@ def _fly(args: argparse.Namespace) -> int:
 
 
 def _phrases(args: argparse.Namespace) -> int:
-    from pipeline.regions import REGIONS
+    from pipeline.grid.regions import REGIONS
 
     lexicon = default_lexicon()
     languages = lexicon.check_languages([args.language]) if args.language else lexicon.languages
@@ -240,8 +247,8 @@ def _phrases(args: argparse.Namespace) -> int:
 def _suite_of(curriculum: str, suite: str):
     """``(params, the curriculum's params, the suite's paths)`` for a curriculum of params.yaml and one of
     its evaluation suites; or, for an unknown one, the exit status of the error printed."""
-    from pipeline.params import ParamsError, load_params
-    from pipeline.suites import evaluation_suites
+    from pipeline.config.params import ParamsError, load_params
+    from pipeline.evaluation.plan import evaluation_suites
 
     try:
         params = load_params()
@@ -259,7 +266,7 @@ def _suite_of(curriculum: str, suite: str):
 
 
 def _off_path(args: argparse.Namespace) -> int:
-    from pipeline.evaluation import episode_seed
+    from pipeline.evaluation.evaluate import episode_seed
 
     found = _suite_of(args.curriculum, args.suite)
     if isinstance(found, int):
@@ -273,9 +280,15 @@ def _off_path(args: argparse.Namespace) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from pipeline.offpath import BOTTOM_CORNERS, corner_clearance, fly_reward_split, off_path_table, reward_split_table
-    from pipeline.regions import LANDED_Y, PAD_Y, REGION_H
-    from pipeline.training_envs import make_guided_env
+    from pipeline.embedding.guidance import make_guided_env
+    from pipeline.evaluation.offpath import (
+        BOTTOM_CORNERS,
+        corner_clearance,
+        fly_reward_split,
+        off_path_table,
+        reward_split_table,
+    )
+    from pipeline.grid.regions import LANDED_Y, PAD_Y, REGION_H
 
     def policy(observation):
         return model.predict(observation, deterministic=True)[0]
@@ -312,8 +325,8 @@ def _same_start(args: argparse.Namespace) -> int:
     if isinstance(found, int):
         return found
     params, course, entries = found
-    from pipeline.evaluation import AGENT, condition_flyer, fly_suites
-    from pipeline.parting import parting_table, partings
+    from pipeline.evaluation.evaluate import AGENT, condition_flyer, fly_suites
+    from pipeline.evaluation.parting import parting_table, partings
 
     agent = None
     if args.condition == AGENT:
@@ -333,8 +346,8 @@ def _same_start(args: argparse.Namespace) -> int:
 
 
 def _ship(args: argparse.Namespace) -> int:
-    from pipeline.params import load_params
-    from pipeline.shipped import SHIPPED, ship
+    from pipeline.config.params import load_params
+    from pipeline.training.shipped import SHIPPED, ship
 
     try:
         curricula = list(load_params().curricula)
@@ -354,7 +367,8 @@ def _write_json(file: str, document, indent: int) -> None:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from pipeline.compare import (
+    from pipeline.config.params import load_params
+    from pipeline.results.compare import (
         CompareError,
         averages_markdown,
         comparison_markdown,
@@ -370,7 +384,6 @@ def _compare(args: argparse.Namespace) -> int:
         zero_shot_summary,
         zero_shot_table,
     )
-    from pipeline.params import load_params
 
     try:
         if args.zero_shot and not args.per_path:
@@ -423,7 +436,7 @@ def _error(error: Exception | str) -> int:
 
 def _seed(text: str) -> int:
     """An argparse type: an env seed, an integer in [0, 2**32 - 1]."""
-    from pipeline.params import MAX_SEED
+    from pipeline.config.params import MAX_SEED
 
     try:
         value = int(text)
@@ -461,10 +474,13 @@ def _positive(text: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from pipeline import __version__
+
     parser = argparse.ArgumentParser(prog="guided-lander", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     commands = parser.add_subparsers(dest="command", required=True)
 
-    bench = commands.add_parser("bench", help="measure steps/s side by side (see pipeline/bench.py)")
+    bench = commands.add_parser("bench", help="measure steps/s side by side (see pipeline/results/bench.py)")
     bench.add_argument(
         "what",
         choices=["env", "encoders", "agents", "evaluate"],
@@ -514,9 +530,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{ZERO_SHOT} whose encoders did)",
     )
     fly.add_argument("--seed", type=_seed, default=0, help="env seed: terrain and initial push (default 0)")
-    fly.add_argument(
-        "--gif", metavar="FILE.gif", type=lambda text: Path(text).absolute(), help="also write the flight as a GIF"
-    )
+    fly.add_argument("--gif", metavar="FILE.gif", type=_gif_file, help="also write the flight as a GIF")
     fly.set_defaults(run=_fly)
 
     phrases = commands.add_parser("phrases", help="list the region phrases an instruction may use")
@@ -531,7 +545,7 @@ def main(argv: list[str] | None = None) -> int:
         "stage's episode seeds) and print, per leg and region off the path, the steps the paper's reward "
         "charges -1 for and how deep into that region they go, then, per successful flight, what each of the "
         "reward's costs took (off the path, settling on the pad, touching down, no progress in the air, "
-        "tilt; pipeline/offpath.py).",
+        "tilt; pipeline/evaluation/offpath.py).",
     )
     _add_suite_arguments(off_path, episodes=3, what="episodes per path")
     off_path.set_defaults(run=_off_path)
@@ -542,7 +556,7 @@ def main(argv: list[str] | None = None) -> int:
         description="Fly every path of one of a curriculum's evaluation suites from the same env seeds (episode e "
         "of every path from one seed), so that flights differ in their instruction alone, and print how many "
         "pairs of flights part (come more than 1 world unit apart) and how soon: a text-blind policy flies them "
-        "alike (pipeline/parting.py).",
+        "alike (pipeline/evaluation/parting.py).",
     )
     _add_suite_arguments(same_start, episodes=2, what="episodes (start seeds) per path")
     same_start.add_argument(
@@ -631,3 +645,7 @@ def main(argv: list[str] | None = None) -> int:
         return args.run(args)
     except InstructionError as error:
         return _error(error)
+    except BrokenPipeError:  # the reader stopped early (`guided-lander phrases | head -1`): no traceback
+        # Python flushes stdout again at exit; point it at /dev/null so that flush cannot fail too.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0

@@ -98,8 +98,8 @@ def encoder_dir(tmp_path_factory):
     """Untrained encoders saved as the train_encoders stage saves them (the wrappers don't care)."""
     import torch
 
-    from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
-    from pipeline.lexicon import default_lexicon
+    from pipeline.embedding.encoders import BimodalEncoder, CharVocabulary, EncoderConfig
+    from pipeline.language.lexicon import default_lexicon
 
     torch.manual_seed(0)
     lexicon = default_lexicon()
@@ -111,7 +111,7 @@ def encoder_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def guidance(encoder_dir):
-    from pipeline.guidance import Guidance
+    from pipeline.embedding.guidance import Guidance
 
     return Guidance(encoder_dir, expected_embedding_dim=10)
 

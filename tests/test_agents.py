@@ -8,18 +8,18 @@ from conftest import policy_parameters
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 import pipeline  # noqa: F401
-from pipeline.agents import make_model
-from pipeline.algorithms import algorithm, discount
-from pipeline.bench import in_backend
-from pipeline.callbacks import GuidedEvalCallback, TrainingDiagnostics
-from pipeline.checkpoints import Checkpoint, checkpoint_folders, resume
-from pipeline.guidance import EncoderMismatchError, Guidance, GuidedObservation
-from pipeline.lexicon import default_lexicon
-from pipeline.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
-from pipeline.pilot import ScriptedPilot
-from pipeline.shaping import Shaping
-from pipeline.training_envs import make_guided_env, make_training_env
-from pipeline.warmup import CLONED_STD, PilotWarmup, clone_pilot, discounted_returns, pilot_cloning, piloted
+from pipeline.config.algorithms import algorithm
+from pipeline.config.params import ALGOS, BACKENDS, HYPERPARAMETERS, RESERVED_HYPERPARAMETERS, ParamsError, parse_params
+from pipeline.embedding.guidance import EncoderMismatchError, Guidance, GuidedObservation, make_guided_env
+from pipeline.lander.pilot import ScriptedPilot
+from pipeline.lander.shaping import Shaping
+from pipeline.language.lexicon import default_lexicon
+from pipeline.results.bench import in_backend
+from pipeline.training.agents import discount, make_model
+from pipeline.training.callbacks import GuidedEvalCallback, TrainingDiagnostics
+from pipeline.training.checkpoints import Checkpoint, checkpoint_folders, resume
+from pipeline.training.envs import make_training_env
+from pipeline.training.warmup import CLONED_STD, PilotWarmup, clone_pilot, discounted_returns, pilot_cloning, piloted
 
 LEXICON = default_lexicon()
 
@@ -364,9 +364,9 @@ def test_a_new_algorithm_is_a_registry_entry_and_a_params_section(default_params
     from stable_baselines3 import TD3
 
     from pipeline import algorithms
-    from pipeline.agents import make_model
-    from pipeline.training_envs import make_training_env
-    from pipeline.warmup import pilot_warmup
+    from pipeline.training.agents import make_model
+    from pipeline.training.envs import make_training_env
+    from pipeline.training.warmup import pilot_warmup
 
     td3 = algorithms.Algorithm(
         "td3",

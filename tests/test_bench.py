@@ -2,7 +2,7 @@
 
 import re
 
-from pipeline.bench import bench_agents, bench_env, bench_evaluate
+from pipeline.results.bench import bench_agents, bench_env, bench_evaluate
 
 # PPO's envs in one process and in the default params' 2 env workers (``ppo.workers``).
 PPO_WHERE = ("in the learner's process", "in 2 env worker processes")
@@ -95,7 +95,7 @@ def test_untrained_encoders_of_a_benchmark_are_removed_when_it_exits(tmp_path):
     import subprocess
     import sys
 
-    script = "from pipeline.bench import _scratch_encoders; import os; print(os.listdir(_scratch_encoders()))"
+    script = "from pipeline.results.bench import _scratch_encoders; import os; print(os.listdir(_scratch_encoders()))"
     in_tmp_path = {**os.environ, "TMPDIR": str(tmp_path)}
     shown = subprocess.run([sys.executable, "-c", script], env=in_tmp_path, capture_output=True, text=True, check=True)
     assert "weights.pt" in shown.stdout  # it was there while the process ran

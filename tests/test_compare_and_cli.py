@@ -5,7 +5,7 @@ import pytest
 from conftest import ROOT
 
 from pipeline.cli import main
-from pipeline.compare import (
+from pipeline.results.compare import (
     EMBEDDING_METRICS,
     CompareError,
     averages_markdown,
@@ -406,7 +406,7 @@ def test_a_damaged_zero_shot_manifest_is_a_set_up_error(project_folder, capsys):
 
 
 def test_an_own_run_takes_precedence_over_the_shipped_agent(project_folder):
-    from pipeline.shipped import agent_source
+    from pipeline.training.shipped import agent_source
 
     shutil.copytree(ROOT / "models/shipped", project_folder / "models/shipped")
     assert agent_source("multi").shipped
@@ -419,8 +419,8 @@ def test_an_own_run_takes_precedence_over_the_shipped_agent(project_folder):
 
 
 def test_fly_warns_of_regions_and_legs_the_agents_curriculum_never_trains():
-    from pipeline.flight import trained_legs, untrained_parts
-    from pipeline.lexicon import default_lexicon
+    from pipeline.evaluation.flight import trained_legs, untrained_parts
+    from pipeline.language.lexicon import default_lexicon
 
     lexicon = default_lexicon()
     corner = lexicon.parse("top center, middle left, bottom left, bottom center")
@@ -456,7 +456,7 @@ def paths_folder(root, label: str, faithful: list[float], paths: list[str] | Non
 def test_the_stratified_bootstrap_resamples_seeds_within_each_path():
     import numpy as np
 
-    from pipeline.compare import stratified_estimates
+    from pipeline.results.compare import stratified_estimates
 
     scores = np.array([[1.0, 0.0, 0.5, 1.0], [0.8, 0.2, 0.5, 1.0], [0.6, 0.0, 0.5, 0.9]])
     estimate = stratified_estimates(scores, resamples=2000)
@@ -522,7 +522,7 @@ def test_compare_per_path_counts_the_machines_and_the_same_start_partings(tmp_pa
 def test_compare_per_path_puts_the_ablations_and_baselines_over_runs_and_paths(tmp_path, capsys):
     import pandas as pd
 
-    from pipeline.compare import PER_PATH_CHECKS
+    from pipeline.results.compare import PER_PATH_CHECKS
 
     folders = []
     for label, zeroed in (("seed5", [0.0, 0.2]), ("seed6", [0.0, 0.4])):
@@ -547,7 +547,7 @@ def test_compare_per_path_puts_the_ablations_and_baselines_over_runs_and_paths(t
 def test_compare_per_path_lays_a_paper_suite_out_as_the_papers_table(tmp_path, capsys):
     import pandas as pd
 
-    from pipeline.suites import suite
+    from pipeline.language.suites import suite
 
     paths = [entry.path.instruction for entry in suite("unseen_telugu")]
     folders = []
@@ -565,7 +565,7 @@ def test_compare_per_path_lays_a_paper_suite_out_as_the_papers_table(tmp_path, c
 
 
 def test_the_targets_table_reads_each_target_against_the_mean_and_its_interval():
-    from pipeline.compare import Target, confirmation_targets, targets_markdown
+    from pipeline.results.compare import Target, confirmation_targets, targets_markdown
 
     targets = confirmation_targets({"telugu": ("te",), "multi": ("en", "te", "ta", "ml")})
     # The paper's SAC averages come from the suites' data, not typed in twice.
@@ -638,7 +638,7 @@ def test_compare_encoders_tables_encoder_only_runs_with_retrieval_per_language(t
 
 def test_phrases_offers_every_language_of_the_lexicon(capsys):
     """A language is data: the help and the table come from the lexicon, Kannada included."""
-    from pipeline.lexicon import default_lexicon
+    from pipeline.language.lexicon import default_lexicon
 
     lexicon = default_lexicon()
     with pytest.raises(SystemExit):
@@ -652,8 +652,8 @@ def test_phrases_offers_every_language_of_the_lexicon(capsys):
 def test_compare_zero_shot_puts_a_language_never_trained_beside_the_same_routes_in_its_own(tmp_path, capsys):
     import pandas as pd
 
-    from pipeline.evaluation import wilson_interval
-    from pipeline.suites import suite
+    from pipeline.evaluation.evaluate import wilson_interval
+    from pipeline.language.suites import suite
 
     own, kannada = suite("unseen_multi"), suite("unseen_kannada")
     assert [e.path.regions for e in own] == [e.path.regions for e in kannada]  # the same routes
@@ -699,8 +699,8 @@ def test_compare_zero_shot_puts_a_language_never_trained_beside_the_same_routes_
 def test_zero_shot_takes_a_routes_twin_from_another_suite_before_the_training_paths(tmp_path):
     import pandas as pd
 
-    from pipeline.compare import zero_shot_summary
-    from pipeline.suites import seen_suite, suite
+    from pipeline.language.suites import seen_suite, suite
+    from pipeline.results.compare import zero_shot_summary
 
     folder = tmp_path / "seed5" / "multi"
     folder.mkdir(parents=True)
@@ -721,9 +721,10 @@ def test_zero_shot_takes_a_routes_twin_from_another_suite_before_the_training_pa
 def test_the_holdout_in_kannada_is_put_beside_the_holdout(tmp_path):
     import pandas as pd
 
-    from pipeline.compare import zero_shot_summary
-    from pipeline.params import HoldoutParams
-    from pipeline.suites import holdout_suite, suite_entries
+    from pipeline.config.params import HoldoutParams
+    from pipeline.evaluation.plan import suite_entries
+    from pipeline.language.suites import holdout_suite
+    from pipeline.results.compare import zero_shot_summary
 
     holdout = HoldoutParams(paths=6, episodes=10, seed=2024)
     named = {"holdout": holdout_suite(["en", "te"], 6, 2024)}
@@ -745,7 +746,7 @@ def test_the_holdout_in_kannada_is_put_beside_the_holdout(tmp_path):
 def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
     import pandas as pd
 
-    from pipeline.compare import HEADLINE_CHECKS, headline_table, protocol_table
+    from pipeline.results.compare import HEADLINE_CHECKS, headline_table, protocol_table
 
     folders = {}
     for label, went in (("seed5", [1.0, 0.5, 0.0]), ("seed6", [1.0, 0.5, 1.0])):
@@ -781,7 +782,7 @@ def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_put
 def test_the_algorithms_table_puts_each_algorithms_seeds_beside_the_papers_reward_for_it(tmp_path):
     import pandas as pd
 
-    from pipeline.compare import algorithms_table
+    from pipeline.results.compare import algorithms_table
 
     summaries = {}
     for label, faithful in (("SAC, seeds 5-6", [1.0, 0.5]), ("PPO, seeds 5-6", [0.5, 0.0])):
@@ -807,3 +808,53 @@ def test_the_algorithms_table_puts_each_algorithms_seeds_beside_the_papers_rewar
         algorithms_table(summaries, algos, {"telugu": ["te"]})
     with pytest.raises(CompareError, match="no summaries given"):
         algorithms_table({}, algos, {"telugu": ["te"]})
+
+
+def test_phrases_into_a_closed_pipe_ends_quietly():
+    """`guided-lander phrases | head -1`: the reader stops early; no BrokenPipeError traceback."""
+    import subprocess
+    import sys
+
+    result = subprocess.run(
+        f"{sys.executable} -m pipeline phrases | head -1", shell=True, capture_output=True, text=True, check=False
+    )
+    assert result.stdout.count("\n") == 1
+    assert "Traceback" not in result.stderr and "BrokenPipe" not in result.stderr
+
+
+def test_version_prints_the_package_version(capsys):
+    from pipeline import __version__
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"guided-lander {__version__}"
+
+
+def test_a_gif_path_ending_in_a_separator_is_named_a_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_:
+        main(["fly", "top center, middle center, bottom center", "--gif", "missing/"])
+    error = capsys.readouterr().err
+    assert exit_.value.code == 2 and "'missing/' names a folder" in error and "missing/flight.gif" in error
+
+
+def test_comparison_of_runs_whose_metrics_carry_no_paths_gives_the_averages_and_says_where_paths_are():
+    """Today's evaluate stage keeps per-path numbers in paths.csv, which `dvc exp show` leaves out:
+    the tables then hold each suite's average per algorithm, not empty per-path headers."""
+    import copy
+
+    document = copy.deepcopy(DOCUMENT)
+
+    def strip(node):
+        if isinstance(node, dict):
+            node.pop("paths", None)
+            for value in node.values():
+                strip(value)
+        elif isinstance(node, list):
+            for value in node:
+                strip(value)
+
+    strip(document)
+    markdown = comparison_markdown(document)
+    assert "| telugu | unseen_telugu |" in markdown and "150.0 / 130.0 (90%) | 183.2" in markdown
+    assert "--per-path" in markdown and "| 1 |" not in markdown

@@ -11,11 +11,11 @@ import pytest
 import yaml
 from conftest import ROOT
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, check_pairs, read_table, write_table
-from pipeline.params import parse_params
-from pipeline.regions import REGIONS, distance_to_border, region_of
+from pipeline.config.params import parse_params
+from pipeline.core.outputs import FRAMES_INDEX
+from pipeline.embedding.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, check_pairs, read_table, write_table
+from pipeline.grid.regions import REGIONS, distance_to_border, region_of
 from pipeline.stages.collect import collect
-from pipeline.stages.outputs import FRAMES_INDEX
 from pipeline.stages.pairs import build_pairs
 
 
@@ -98,7 +98,7 @@ def test_true_pairs_name_the_frame_region_and_false_ones_spread_over_the_others(
 
 
 def test_texts_are_the_lexicon_phrases(pair_table):
-    from pipeline.lexicon import default_lexicon
+    from pipeline.language.lexicon import default_lexicon
 
     lexicon = default_lexicon()
     assert all(lexicon.phrase(r.text_region, r.language) == r.text for r in pair_table.itertuples())

@@ -6,11 +6,11 @@ import pandas as pd
 import pytest
 import torch
 
-from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, checksum
-from pipeline.lexicon import default_lexicon
-from pipeline.params import parse_params
-from pipeline.regions import REGIONS
-from pipeline.render import area_downsample
+from pipeline.config.params import parse_params
+from pipeline.embedding.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, checksum
+from pipeline.grid.regions import REGIONS
+from pipeline.lander.render import area_downsample
+from pipeline.language.lexicon import default_lexicon
 from pipeline.stages.embedding_report import best_threshold, embedding_metrics
 from pipeline.stages.train_encoders import encoder_config, pair_data, train
 

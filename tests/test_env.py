@@ -5,12 +5,12 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
-from pipeline.env import GuidedLunarLander
-from pipeline.lexicon import InstructionError
-from pipeline.regions import WORLD_H, region_center
-from pipeline.reward import reward_by_reading
-from pipeline.routes import RouteGenerator
-from pipeline.suites import training_paths
+from pipeline.grid.regions import WORLD_H, region_center
+from pipeline.grid.routes import RouteGenerator
+from pipeline.lander.env import GuidedLunarLander
+from pipeline.lander.reward import reward_by_reading
+from pipeline.language.lexicon import InstructionError
+from pipeline.language.suites import training_paths
 
 INFO_KEYS = {
     "path",

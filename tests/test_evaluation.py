@@ -6,9 +6,9 @@ import pandas as pd
 import pytest
 
 import pipeline  # noqa: F401
-from pipeline.agents import make_model
-from pipeline.episodes import EpisodeResult, EpisodeRun, run_episodes
-from pipeline.evaluation import (
+from pipeline.config.params import HoldoutParams, ParamsError, parse_params
+from pipeline.embedding.guidance import SENSORS, make_guided_env
+from pipeline.evaluation.evaluate import (
     SLIP_STEPS,
     EpisodeRecord,
     PathKeeping,
@@ -20,10 +20,8 @@ from pipeline.evaluation import (
     summarize,
     wilson_interval,
 )
-from pipeline.guidance import SENSORS
-from pipeline.lexicon import InstructionError, default_lexicon
-from pipeline.params import HoldoutParams, ParamsError, parse_params
-from pipeline.policies import (
+from pipeline.evaluation.plan import curriculum_suites
+from pipeline.evaluation.policies import (
     ABLATIONS,
     SHUFFLED_REGION,
     AgentPolicy,
@@ -32,13 +30,15 @@ from pipeline.policies import (
     swapped_regions,
     trained_targets,
 )
-from pipeline.regions import REGIONS
-from pipeline.reward import leg_box
-from pipeline.routes import is_demanding, is_valid_route
-from pipeline.suites import (
+from pipeline.grid.regions import REGIONS
+from pipeline.grid.routes import is_demanding, is_valid_route
+from pipeline.lander.episodes import EpisodeResult, EpisodeRun, run_episodes
+from pipeline.lander.monitor import monitored_env
+from pipeline.lander.reward import leg_box
+from pipeline.language.lexicon import InstructionError, default_lexicon
+from pipeline.language.suites import (
     HOLDOUT,
     SEEN,
-    curriculum_suites,
     holdout_suite,
     listed_suite_names,
     paper_average,
@@ -46,7 +46,7 @@ from pipeline.suites import (
     suite_names,
     training_routes,
 )
-from pipeline.training_envs import make_guided_env, monitored_env
+from pipeline.training.agents import make_model
 
 # The paper's Tables 3-5, transcribed by hand: (region, language) per waypoint, and SAC / PPO / DDPG rewards.
 TC, TL, TR = "top center", "top left", "top right"
@@ -109,7 +109,8 @@ def test_the_holdout_in_kannada_flies_the_holdouts_routes_after_it_and_leaves_th
 ):
     import copy
 
-    from pipeline.suites import evaluation_suites, suite_languages
+    from pipeline.evaluation.plan import evaluation_suites
+    from pipeline.language.suites import suite_languages
 
     assert suite_languages("holdout_kannada") == ("kn",)
     with pytest.raises(InstructionError, match="drawn with evaluate.holdout"):
@@ -432,9 +433,9 @@ def test_path_keeping_tells_whether_the_region_shown_was_entered_before_the_targ
 def test_a_new_suite_is_an_entry_of_the_suites_data_and_flies_as_the_paper_suites(default_params_document, monkeypatch):
     import copy
 
-    from pipeline import suites as suites_module
-    from pipeline.params import parse_params
-    from pipeline.suites import evaluation_suites
+    from pipeline.config.params import parse_params
+    from pipeline.evaluation.plan import evaluation_suites
+    from pipeline.language import suites as suites_module
 
     document = copy.deepcopy(suites_module._document())
     document["suites"]["upward"] = {

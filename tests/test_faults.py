@@ -22,19 +22,19 @@ from PIL import Image
 from test_agents import quick, train_with_checkpoints
 from test_shipped import tiny_agent
 
-from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent
-from pipeline.checkpoints import Checkpoint, checkpoint_folders, resume
 from pipeline.cli import main as cli
-from pipeline.errors import PipelineError
-from pipeline.flight import write_gif
-from pipeline.guidance import Guidance
-from pipeline.integrity import IntegrityError, check_keyed_digests
-from pipeline.lexicon import InstructionError, parse_instruction
-from pipeline.params import MAX_STEPS, ParamsError, parse_params
-from pipeline.shipped import SHIPPED
-from pipeline.stages import outputs
+from pipeline.config.params import MAX_STEPS, ParamsError, parse_params
+from pipeline.core import outputs
+from pipeline.core.errors import PipelineError
+from pipeline.core.integrity import IntegrityError, check_keyed_digests
+from pipeline.embedding.guidance import Guidance
+from pipeline.evaluation.flight import write_gif
+from pipeline.language.lexicon import InstructionError, parse_instruction
 from pipeline.stages.train_agent import CHECKPOINTS_VARIABLE, check_memory
-from pipeline.training_envs import make_training_env
+from pipeline.training.agents import MODEL_FILE, RECORD_FILE, load_agent
+from pipeline.training.checkpoints import Checkpoint, checkpoint_folders, resume
+from pipeline.training.envs import make_training_env
+from pipeline.training.shipped import SHIPPED
 
 PYTHON = sys.executable
 
@@ -384,3 +384,16 @@ def test_nothing_close_gets_no_closest_phrase(waypoint):
 def test_a_typo_still_gets_the_closest_phrases():
     with pytest.raises(InstructionError, match="closest valid phrases: 'middle center'"):
         parse_instruction("top center, midle center, bottom center")
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_a_gif_gets_the_mode_the_umask_gives_also_over_an_existing_file(umask, tmp_path):
+    target = tmp_path / "flight.gif"
+    target.write_bytes(b"old")
+    target.chmod(0o644)
+    old = os.umask(umask)
+    try:
+        write_gif([Image.new("RGB", (30, 20), "red")], target)
+    finally:
+        os.umask(old)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask

@@ -2,8 +2,8 @@ import unicodedata
 
 import pytest
 
-from pipeline.lexicon import InstructionError, Lexicon, default_lexicon, normalize, parse_instruction
-from pipeline.regions import REGIONS
+from pipeline.grid.regions import REGIONS
+from pipeline.language.lexicon import InstructionError, Lexicon, default_lexicon, normalize, parse_instruction
 
 LEXICON = default_lexicon()
 

@@ -1,4 +1,4 @@
-"""Where flights leave their path (pipeline/offpath.py) and the `off-path` command."""
+"""Where flights leave their path (pipeline/evaluation/offpath.py) and the `off-path` command."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 from conftest import ROOT
 
 from pipeline.cli import main
-from pipeline.lexicon import default_lexicon
-from pipeline.offpath import GRAZE, distance_to_region, off_path_steps, off_path_table
-from pipeline.regions import REGION_H, REGION_W, region_center
+from pipeline.evaluation.offpath import GRAZE, distance_to_region, off_path_steps, off_path_table
+from pipeline.grid.regions import REGION_H, REGION_W, region_center
+from pipeline.language.lexicon import default_lexicon
 
 ROUTE = ["top center", "middle left", "bottom center"]
 
@@ -95,9 +95,9 @@ def test_off_path_flies_the_shipped_agent(project_folder, capsys):
 def test_corner_clearance_is_the_corners_height_above_the_terrain():
     import gymnasium as gym
 
-    from pipeline.offpath import BOTTOM_CORNERS, corner_clearance
-    from pipeline.regions import PAD_X
-    from pipeline.terrain import terrain_height
+    from pipeline.evaluation.offpath import BOTTOM_CORNERS, corner_clearance
+    from pipeline.grid.regions import PAD_X
+    from pipeline.lander.terrain import terrain_height
 
     env = gym.make("GuidedLunarLander-v0")
     clearance = corner_clearance(env, [3, 4])
@@ -123,9 +123,9 @@ def plain_env():
 
 
 def test_the_reward_split_accounts_for_a_landing_and_its_settle(plain_env):
-    from pipeline.offpath import fly_reward_split
-    from pipeline.pilot import ScriptedPilot
-    from pipeline.reward import SETTLE_STEPS
+    from pipeline.evaluation.offpath import fly_reward_split
+    from pipeline.lander.pilot import ScriptedPilot
+    from pipeline.lander.reward import SETTLE_STEPS
 
     path = default_lexicon().make_path(ROUTE, "te")
     result, split = fly_reward_split(plain_env, ScriptedPilot().policy(plain_env), path, seed=3)
@@ -138,7 +138,7 @@ def test_the_reward_split_accounts_for_a_landing_and_its_settle(plain_env):
 
 
 def test_the_reward_split_of_a_crash_is_its_reward(plain_env):
-    from pipeline.offpath import fly_reward_split
+    from pipeline.evaluation.offpath import fly_reward_split
 
     path = default_lexicon().make_path(ROUTE, "en")
     result, split = fly_reward_split(plain_env, lambda _: np.zeros(2, dtype=np.float32), path, seed=0)  # engines off
@@ -148,8 +148,8 @@ def test_the_reward_split_of_a_crash_is_its_reward(plain_env):
 
 
 def test_the_split_table_averages_the_successful_flights_of_each_kind_of_path():
-    from pipeline.episodes import EpisodeResult
-    from pipeline.offpath import RewardSplit, reward_split_table
+    from pipeline.evaluation.offpath import RewardSplit, reward_split_table
+    from pipeline.lander.episodes import EpisodeResult
 
     lexicon = default_lexicon()
     diagonal, straight_down = (

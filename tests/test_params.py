@@ -3,7 +3,7 @@ import copy
 import pytest
 from conftest import ROOT, with_overrides
 
-from pipeline.params import ParamsError, load_params, parse_params
+from pipeline.config.params import ParamsError, load_params, parse_params
 
 
 def test_the_default_params_are_valid():
@@ -107,7 +107,7 @@ def test_missing_params_file(tmp_path):
 
 
 def test_while_recording_each_params_key_read_is_noted_once_with_its_stage(tmp_path, monkeypatch):
-    import pipeline.params as params_module
+    import pipeline.config.params as params_module
 
     record = tmp_path / "read.tsv"
     monkeypatch.setenv(params_module.RECORD_VARIABLE, str(record))
@@ -126,7 +126,7 @@ def test_while_recording_each_params_key_read_is_noted_once_with_its_stage(tmp_p
 
 
 def test_without_the_variable_nothing_is_recorded(monkeypatch):
-    import pipeline.params as params_module
+    import pipeline.config.params as params_module
 
     monkeypatch.delenv(params_module.RECORD_VARIABLE, raising=False)
     monkeypatch.setattr(params_module, "_read_keys", None)
@@ -137,7 +137,7 @@ def test_without_the_variable_nothing_is_recorded(monkeypatch):
 def test_every_number_in_the_params_has_its_limits_declared_with_its_field():
     import dataclasses
 
-    import pipeline.params as params_module
+    import pipeline.config.params as params_module
 
     sections = [c for c in vars(params_module).values() if isinstance(c, type) and c.__name__.endswith("Params")]
     numeric = [(c.__name__, f) for c in sections if dataclasses.is_dataclass(c) for f in dataclasses.fields(c)]

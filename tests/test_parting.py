@@ -1,12 +1,11 @@
-"""The same start under other instructions (pipeline/parting.py) and the `same-start` command."""
+"""The same start under other instructions (pipeline/evaluation/parting.py) and the `same-start` command."""
 
 import gymnasium as gym
 import pytest
 
 from pipeline.cli import main
-from pipeline.episodes import EpisodeResult
-from pipeline.evaluation import EpisodeRecord, fly_suites
-from pipeline.parting import (
+from pipeline.evaluation.evaluate import EpisodeRecord, fly_suites
+from pipeline.evaluation.parting import (
     PART_DISTANCE,
     parting_step,
     parting_summary,
@@ -15,8 +14,9 @@ from pipeline.parting import (
     suite_partings,
     summary_table,
 )
-from pipeline.policies import TourPolicy, pilot_policy
-from pipeline.suites import suite
+from pipeline.evaluation.policies import TourPolicy, pilot_policy
+from pipeline.lander.episodes import EpisodeResult
+from pipeline.language.suites import suite
 
 MIXED = suite("mixed")  # paths 1 and 2 one route in other languages; the other pairs' first targets differ
 

@@ -2,13 +2,13 @@ import gymnasium as gym
 import pytest
 
 import pipeline  # noqa: F401
-from pipeline.env import SIDE_TERRAIN_TOP
-from pipeline.episodes import run_episode
-from pipeline.lexicon import default_lexicon
-from pipeline.pilot import BOTTOM_SIDE_ROUTES, ScriptedPilot
-from pipeline.regions import BOTTOM_SIDES, PAD_X, REGION_H
-from pipeline.suites import all_paths
-from pipeline.terrain import region_room, terrain_height
+from pipeline.grid.regions import BOTTOM_SIDES, PAD_X, REGION_H
+from pipeline.lander.env import SIDE_TERRAIN_TOP
+from pipeline.lander.episodes import run_episode
+from pipeline.lander.pilot import BOTTOM_SIDE_ROUTES, ScriptedPilot
+from pipeline.lander.terrain import region_room, terrain_height
+from pipeline.language.lexicon import default_lexicon
+from pipeline.language.suites import all_paths
 
 SIDE_TERRAIN_FREE = REGION_H - SIDE_TERRAIN_TOP  # the least air the lowered terrain leaves in them
 ALL_PATHS = [path for paths in all_paths().values() for path in paths]
@@ -29,7 +29,7 @@ def test_the_pilot_flies_every_path_of_the_paper():
 
 
 def test_the_pilot_flies_through_bottom_left_and_bottom_right():
-    """The lowered side terrain (``pipeline.env.SIDE_TERRAIN_TOP``) leaves room to enter and leave
+    """The lowered side terrain (``pipeline.lander.env.SIDE_TERRAIN_TOP``) leaves room to enter and leave
     them, by every kind of leg (docs/pipeline.md and the README: the pilot's numbers over 20 seeds)."""
     env = gym.make("GuidedLunarLander-v0")
     lexicon = default_lexicon()

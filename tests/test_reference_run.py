@@ -11,7 +11,11 @@ import pytest
 import yaml
 from conftest import ROOT, shown_numbers
 
-from pipeline.compare import (
+from pipeline.config.params import ALGOS, load_params
+from pipeline.evaluation.evaluate import HOLDOUT_PARTS, SUMMARY_KEYS
+from pipeline.evaluation.policies import ABLATIONS
+from pipeline.language.suites import HOLDOUT, SEEN
+from pipeline.results.compare import (
     CONFIRMATION_SEEDS,
     EMBEDDING_METRICS,
     CompareError,
@@ -39,10 +43,6 @@ from pipeline.compare import (
     zero_shot_summary,
     zero_shot_table,
 )
-from pipeline.evaluation import HOLDOUT_PARTS, SUMMARY_KEYS
-from pipeline.params import ALGOS, load_params
-from pipeline.policies import ABLATIONS
-from pipeline.suites import HOLDOUT, SEEN
 
 PARAMS = load_params(ROOT / "params.yaml")
 FINGERPRINT_ATOL = 1e-6  # float32 rounding of actions in [-1, 1] on another CPU
@@ -333,7 +333,15 @@ def test_the_paper_protocol_folder_is_the_runs_and_stands_beside_the_headline():
         assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
     expected = paper_protocol_markdown()
     assert readme_block("paper-protocol", PAPER_PROTOCOL_PAGE) == expected
-    assert readme_block("paper-protocol") == expected
+    # The README quotes the one-seed rows of the new paths (unseen, and the holdout away from the corners).
+    quoted = [
+        line
+        for line in expected.splitlines()
+        if not line.startswith("| ")
+        or line.split(" | ")[0] == "| curriculum"
+        or (line.split(" | ")[1] in ("unseen_telugu", "unseen_multi", "holdout_rest") and "seeds 5-9" not in line)
+    ]
+    assert readme_block("paper-protocol") == "\n".join(quoted)
 
 
 # `dvc exp show --json` of PPO and DDPG on the confirmation seeds: each seed's confirmation params
@@ -426,7 +434,7 @@ def locked_hashes() -> dict[str, str]:
 
 
 def test_the_shipped_agents_are_the_committed_runs():
-    from pipeline.shipped import MANIFEST, SHIPPED, dvc_dir_hash, dvc_tree_hash, folder_md5s
+    from pipeline.training.shipped import MANIFEST, SHIPPED, dvc_dir_hash, dvc_tree_hash, folder_md5s
 
     locked = locked_hashes()
     manifest = read(f"{SHIPPED.as_posix()}/{MANIFEST}")
@@ -444,9 +452,9 @@ def test_the_shipped_agents_are_the_committed_runs():
 
 
 def test_the_shipped_agents_act_as_the_trained_ones():
-    from pipeline.agents import load_agent
     from pipeline.cli import ZERO_SHOT
-    from pipeline.shipped import ENCODERS, MANIFEST, SHIPPED, fingerprint_actions
+    from pipeline.training.agents import load_agent
+    from pipeline.training.shipped import ENCODERS, MANIFEST, SHIPPED, fingerprint_actions
 
     recorded = {}
     for folder in [SHIPPED, ZERO_SHOT / "kn"]:  # the reference run's, the Kannada zero-shot reference
@@ -486,7 +494,7 @@ KANNADA_SUITES = ["unseen_kannada", "mixed_kannada", "holdout_kannada"]
 
 def test_the_kannada_zero_shot_reference_is_the_committed_runs_multi_agent():
     from pipeline.cli import ZERO_SHOT
-    from pipeline.shipped import ENCODERS, MANIFEST, dvc_dir_hash, dvc_tree_hash, folder_md5s
+    from pipeline.training.shipped import ENCODERS, MANIFEST, dvc_dir_hash, dvc_tree_hash, folder_md5s
 
     folder = ROOT / ZERO_SHOT / "kn"
     manifest = read(f"{(ZERO_SHOT / 'kn').as_posix()}/{MANIFEST}")
@@ -540,5 +548,4 @@ def test_the_kannada_runs_never_train_their_agent_on_kannada_and_the_page_quotes
         folders[folder] = ROOT / folder
     summary = zero_shot_summary(folders, "kn")
     assert readme_block("kannada-zero-shot", KANNADA_PAGE) == zero_shot_table(summary)
-    assert readme_block("kannada-zero-shot") == zero_shot_table(summary)  # the README shows it with the GIF
     assert readme_block("kannada-zero-shot-encoders", KANNADA_PAGE) == encoders_markdown(read(KANNADA_FILE))

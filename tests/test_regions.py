@@ -1,6 +1,6 @@
 import pytest
 
-from pipeline.regions import (
+from pipeline.grid.regions import (
     REGION_H,
     REGION_W,
     REGIONS,

@@ -5,10 +5,10 @@ import pytest
 from gymnasium.envs.box2d.lunar_lander import LunarLander
 
 import pipeline  # noqa: F401
-from pipeline.env import PARTICLE_AGEING
-from pipeline.pilot import ScriptedPilot
-from pipeline.regions import WORLD_H
-from pipeline.render import FRAME_SHAPE, GRID, PIXELS_PER_UNIT, FrameRenderer
+from pipeline.grid.regions import WORLD_H
+from pipeline.lander.env import PARTICLE_AGEING
+from pipeline.lander.pilot import ScriptedPilot
+from pipeline.lander.render import FRAME_SHAPE, GRID, PIXELS_PER_UNIT, FrameRenderer
 
 LANDER_COLOR = np.array((128, 102, 230))
 

@@ -2,8 +2,8 @@
 
 import pandas as pd
 
-from pipeline.evaluation import diagonal_legs
-from pipeline.lexicon import parse_instruction
+from pipeline.evaluation.evaluate import diagonal_legs
+from pipeline.language.lexicon import parse_instruction
 from pipeline.stages.report import away_start_note, pilot_warmup_note, reward_costs
 
 

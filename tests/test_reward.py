@@ -4,9 +4,8 @@ import math
 
 import pytest
 
-from pipeline.lexicon import parse_instruction
-from pipeline.regions import LANDED_Y, PAD_X, region_center
-from pipeline.reward import (
+from pipeline.grid.regions import LANDED_Y, PAD_X, region_center
+from pipeline.lander.reward import (
     AWAY_TOLERANCE,
     CRASH_PENALTY,
     EARLY_LANDING_PENALTY,
@@ -17,6 +16,7 @@ from pipeline.reward import (
     PathProgress,
     on_leg,
 )
+from pipeline.language.lexicon import parse_instruction
 
 PATH = parse_instruction("top center, top right, middle right, bottom center")
 START = region_center("top center")

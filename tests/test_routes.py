@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from pipeline.regions import REGIONS
-from pipeline.routes import (
+from pipeline.grid.regions import REGIONS
+from pipeline.grid.routes import (
     RouteGenerator,
     draw_routes,
     flies_upward,
@@ -49,8 +49,9 @@ def test_drawn_routes_are_distinct_new_and_half_demanding():
 
 
 def test_the_generated_curriculum_never_draws_an_evaluation_route():
-    from pipeline.params import GenerateParams, HoldoutParams
-    from pipeline.suites import HOLDOUT, curriculum_suites, evaluation_routes, route_generator, suite_names
+    from pipeline.config.params import GenerateParams, HoldoutParams
+    from pipeline.evaluation.plan import curriculum_suites, evaluation_routes, route_generator
+    from pipeline.language.suites import HOLDOUT, suite_names
 
     holdout = HoldoutParams(paths=50, episodes=4, seed=2024)
     excluded = evaluation_routes(holdout)

@@ -5,13 +5,14 @@ import pytest
 from stable_baselines3.common.monitor import Monitor
 
 import pipeline  # noqa: F401
-from pipeline.evaluation import PathKeeping
-from pipeline.lexicon import default_lexicon
-from pipeline.pilot import ScriptedPilot
-from pipeline.regions import LANDED_Y, PAD_X, REGION_H, REGION_W, region_center
-from pipeline.reward import PathProgress, reward_by_reading
-from pipeline.shaping import LANDING_BAND, ProgressShaping, Shaping
-from pipeline.training_envs import make_training_env, monitored_env
+from pipeline.evaluation.evaluate import PathKeeping
+from pipeline.grid.regions import LANDED_Y, PAD_X, REGION_H, REGION_W, region_center
+from pipeline.lander.monitor import monitored_env
+from pipeline.lander.pilot import ScriptedPilot
+from pipeline.lander.reward import PathProgress, reward_by_reading
+from pipeline.lander.shaping import LANDING_BAND, ProgressShaping, Shaping
+from pipeline.language.lexicon import default_lexicon
+from pipeline.training.envs import make_training_env
 
 LEXICON = default_lexicon()
 PATH = LEXICON.parse("top center, top right, middle right, bottom center")
@@ -225,7 +226,7 @@ def test_the_undiscounted_form_keeps_the_potential_at_the_end_and_telescopes():
 
 
 def test_an_unknown_shaping_form_names_the_valid_ones(default_params_document):
-    from pipeline.params import ParamsError, parse_params
+    from pipeline.config.params import ParamsError, parse_params
 
     document = {**default_params_document, "training": {**default_params_document["training"], "shaping_form": "x"}}
     with pytest.raises(ParamsError, match="'training.shaping_form' is 'x'; valid: discounted, undiscounted"):

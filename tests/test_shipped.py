@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 from test_agents import quick
 
-from pipeline.agents import MODEL_FILE, RECORD_FILE, load_agent, make_model
-from pipeline.bench import in_backend
-from pipeline.integrity import file_md5
-from pipeline.params import ALGOS, BACKENDS
-from pipeline.shipped import (
+from pipeline.config.params import ALGOS, BACKENDS
+from pipeline.core import outputs
+from pipeline.core.integrity import file_md5
+from pipeline.results.bench import in_backend
+from pipeline.training.agents import MODEL_FILE, RECORD_FILE, load_agent, make_model
+from pipeline.training.envs import make_training_env
+from pipeline.training.shipped import (
     ENCODERS,
     MANIFEST,
     SHIPPED,
@@ -21,8 +23,6 @@ from pipeline.shipped import (
     save_for_inference,
     ship,
 )
-from pipeline.stages import outputs
-from pipeline.training_envs import make_training_env
 
 
 def tiny_agent(name, backend, params, guidance, folder):
@@ -43,7 +43,7 @@ def tiny_agent(name, backend, params, guidance, folder):
 
 @pytest.fixture(scope="module")
 def params(default_params_document):
-    from pipeline.params import parse_params
+    from pipeline.config.params import parse_params
 
     return parse_params(default_params_document)
 

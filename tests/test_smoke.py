@@ -20,11 +20,11 @@ import pytest
 import yaml
 from conftest import ROOT, policy_parameters, shown_numbers, with_overrides
 
-from pipeline.evaluation import BASELINES, HOLDOUT_PARTS, SUMMARY_KEYS
-from pipeline.params import RECORD_VARIABLE
-from pipeline.parting import KINDS
-from pipeline.policies import ABLATIONS
-from pipeline.warmup import CLONED_STD, CLONING_EPOCHS
+from pipeline.config.params import RECORD_VARIABLE
+from pipeline.evaluation.evaluate import BASELINES, HOLDOUT_PARTS, SUMMARY_KEYS
+from pipeline.evaluation.parting import KINDS
+from pipeline.evaluation.policies import ABLATIONS
+from pipeline.training.warmup import CLONED_STD, CLONING_EPOCHS
 
 STAGES = (
     "collect",
@@ -243,7 +243,7 @@ def test_evaluation_writes_metrics_per_suite_and_every_episode(project, tiny_par
 def test_evaluation_records_do_not_depend_on_the_worker_processes(project, monkeypatch):
     """The stage flies each condition's paper and holdout suites in parallel processes; one condition
     flown here, in this process, gives the very episodes the stage wrote, in the same order."""
-    from pipeline.evaluation import episodes_table
+    from pipeline.evaluation.evaluate import episodes_table
     from pipeline.stages.evaluate import fly_condition
 
     monkeypatch.chdir(project)
@@ -432,7 +432,7 @@ def file_bytes(folder: Path) -> dict[str, bytes]:
 
 def training_outcome(project: Path, curriculum: str) -> tuple[list, dict, dict]:
     """A trained agent's learned arrays, its final evaluation, and its curves (steps and values)."""
-    from pipeline.algorithms import algorithm
+    from pipeline.config.algorithms import algorithm
 
     folder = project / "models/agents" / curriculum
     record = json.loads((folder / "agent.json").read_text())
@@ -541,7 +541,7 @@ def test_a_language_is_its_lexicon_entry_and_nothing_else(project, tmp_path):
     encoders need: its pairs, counts, retrieval and plots follow."""
     copy = tmp_path / "project"
     shutil.copytree(project, copy, symlinks=True)
-    lexicon_file = copy / "pipeline/data/lexicon.json"
+    lexicon_file = copy / "pipeline/language/lexicon.json"
     lexicon = json.loads(lexicon_file.read_text(encoding="utf-8"))
     lexicon["languages"]["xx"] = {"name": "Made-up", "script": "Latin", "phrases": MADE_UP_PHRASES}
     lexicon_file.write_text(json.dumps(lexicon, ensure_ascii=False), encoding="utf-8")

@@ -1,4 +1,4 @@
-"""Training envs stepped in worker processes (``pipeline.workers``) against the same envs in one."""
+"""Training envs stepped in worker processes (``pipeline.training.workers``) against the same envs in one."""
 
 from dataclasses import replace
 
@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from conftest import with_overrides
 
-from pipeline.agents import make_model
-from pipeline.params import ParamsError, parse_params
-from pipeline.training_envs import make_training_env
-from pipeline.warmup import clone_pilot, pilot_cloning
-from pipeline.workers import WorkerVecEnv, shares
+from pipeline.config.params import ParamsError, parse_params
+from pipeline.training.agents import make_model
+from pipeline.training.envs import make_training_env
+from pipeline.training.warmup import clone_pilot, pilot_cloning
+from pipeline.training.workers import WorkerVecEnv, shares
 
 LANGUAGES = ["en", "te", "ta", "ml"]
 

@@ -6,20 +6,20 @@ import os
 import sys
 from collections.abc import Callable
 
-from pipeline.errors import PipelineError
-from pipeline.params import STAGE_VARIABLE
-from pipeline.processes import stop_on_termination
+from pipeline.config.params import STAGE_VARIABLE
+from pipeline.core.errors import PipelineError
+from pipeline.core.processes import stop_on_termination
 
 STOPPED = (130, 143)  # the exit statuses of a stage stopped by SIGINT or SIGTERM
 
 
 def run_stage(main: Callable[[], None]) -> None:
-    """Run a stage's ``main``. A user's or set-up mistake (:class:`~pipeline.errors.PipelineError`,
+    """Run a stage's ``main``. A user's or set-up mistake (:class:`~pipeline.core.errors.PipelineError`,
     or an input file not found) ends it with one line, ``<stage>: error: <message>``, and exit status
     2: the message says what to fix, a traceback would only bury it."""
     spec = main.__globals__.get("__spec__")  # run with -m, the module is __main__, its spec the stage's
     stage = (spec.name if spec is not None else main.__module__).rsplit(".", 1)[-1]
-    # Its DVC name (``evaluate@telugu``), for the record of the params it reads (pipeline.params);
+    # Its DVC name (``evaluate@telugu``), for the record of the params it reads (pipeline.config.params);
     # an environment variable, so that the processes it starts inherit it.
     os.environ[STAGE_VARIABLE] = "@".join([stage, *sys.argv[1:2]])
     stop_on_termination()  # SIGTERM unwinds like Ctrl-C: the processes it started are stopped
@@ -32,6 +32,6 @@ def run_stage(main: Callable[[], None]) -> None:
         print(f"{stage}: stopped; its previous outputs are as they were", file=sys.stderr)
         raise SystemExit(130) from None
     except SystemExit as stop:
-        if stop.code in STOPPED:  # SIGINT or SIGTERM (pipeline.processes.stop_on_termination)
+        if stop.code in STOPPED:  # SIGINT or SIGTERM (pipeline.core.processes.stop_on_termination)
             print(f"{stage}: stopped; its previous outputs are as they were", file=sys.stderr)
         raise

@@ -2,7 +2,7 @@
 
 Outputs: ``data/raw/frames/NNNNN.png`` (200 x 300 RGB, rendered by the environment exactly as at
 RL time) and ``data/raw/frames.parquet`` (one row per frame: region label, lander state, where it
-came from; schema ``pipeline.datasets.FRAMES_SCHEMA``).
+came from; schema ``pipeline.embedding.datasets.FRAMES_SCHEMA``).
 
 Two passes keep it cheap and balanced: the first flies every episode and lists candidate steps
 by region (every ``frame_every``-th step with the lander on screen and at least
@@ -24,13 +24,14 @@ import pyarrow as pa
 from tqdm import tqdm
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
-from pipeline.datasets import FRAMES_SCHEMA, write_table
-from pipeline.errors import PipelineError
-from pipeline.lexicon import default_lexicon
-from pipeline.params import CollectParams, load_params
-from pipeline.pilot import ScriptedPilot
-from pipeline.regions import REGIONS, WORLD_H, WORLD_W, distance_to_border
-from pipeline.stages import outputs, run_stage
+from pipeline.config.params import CollectParams, load_params
+from pipeline.core import outputs
+from pipeline.core.errors import PipelineError
+from pipeline.embedding.datasets import FRAMES_SCHEMA, write_table
+from pipeline.grid.regions import REGIONS, WORLD_H, WORLD_W, distance_to_border
+from pipeline.lander.pilot import ScriptedPilot
+from pipeline.language.lexicon import default_lexicon
+from pipeline.stages import run_stage
 
 
 class CollectionError(PipelineError, RuntimeError):

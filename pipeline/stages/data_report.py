@@ -13,12 +13,13 @@ import numpy as np
 import pandas as pd
 from PIL import Image, ImageDraw
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, read_table
-from pipeline.fonts import font_for
-from pipeline.lexicon import default_lexicon
-from pipeline.params import SPLITS, load_params
-from pipeline.regions import REGIONS
-from pipeline.stages import outputs, run_stage
+from pipeline.config.params import SPLITS, load_params
+from pipeline.core import outputs
+from pipeline.embedding.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, read_table
+from pipeline.grid.regions import REGIONS
+from pipeline.language.fonts import font_for
+from pipeline.language.lexicon import default_lexicon
+from pipeline.stages import run_stage
 
 COLUMNS_PER_ROW = 4
 CAPTION_H = 58

@@ -26,15 +26,16 @@ from matplotlib.patches import Circle
 from PIL import Image, ImageDraw
 from sklearn.metrics import roc_auc_score
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, load_frames, read_table
-from pipeline.encoders import BimodalEncoder
-from pipeline.fonts import font_file, font_for
-from pipeline.lexicon import default_lexicon
-from pipeline.machine import use_torch_threads
-from pipeline.params import load_params
-from pipeline.plots import save_figure
-from pipeline.regions import REGIONS
-from pipeline.stages import outputs, run_stage
+from pipeline.config.params import load_params
+from pipeline.core import outputs
+from pipeline.core.machine import use_torch_threads
+from pipeline.embedding.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, load_frames, read_table
+from pipeline.embedding.encoders import BimodalEncoder
+from pipeline.grid.regions import REGIONS
+from pipeline.language.fonts import font_file, font_for
+from pipeline.language.lexicon import default_lexicon
+from pipeline.results.plots import save_figure
+from pipeline.stages import run_stage
 
 # Paper Table 2: cosine similarity of Telugu "top left" to other Telugu regions (its top 5).
 PAPER_TABLE_2 = {"middle left": 0.98, "top right": 0.06, "bottom left": 0.05, "top center": 0.02, "middle right": -0.08}

@@ -5,8 +5,8 @@
 path) and the generated ``holdout`` suite (``evaluate.holdout``), deterministic actions, seeds
 disjoint from training. On the same episodes fly the scripted pilot and the text-blind tour
 (``evaluate.episodes`` a path) and the agent's five ablations (``evaluate.ablation_episodes`` a
-path; ``pipeline.evaluation``); and the agent again, ``evaluate.ablation_episodes`` a path, every
-path of a suite from the same env seeds (``pipeline.parting``). Outputs:
+path; ``pipeline.evaluation.evaluate``); and the agent again, ``evaluate.ablation_episodes`` a path, every
+path of a suite from the same env seeds (``pipeline.evaluation.parting``). Outputs:
 
 * ``reports/eval/<curriculum>/metrics.json``: per suite, the agent's success and faithful success
   with 95% Wilson intervals, the mean and std of the paper's reward in both readings, completion, landing rate,
@@ -37,10 +37,13 @@ import multiprocessing
 import os
 import sys
 
-from pipeline.agents import checked_agent_record, load_agent
-from pipeline.datasets import write_table
-from pipeline.evaluation import (
-    ABLATIONS_DIR,
+from pipeline.config.params import PARAMS_FILE, Params, ParamsError, load_params
+from pipeline.core import outputs
+from pipeline.core.machine import machine_description
+from pipeline.core.processes import die_with_parent
+from pipeline.embedding.datasets import write_table
+from pipeline.embedding.guidance import Guidance
+from pipeline.evaluation.evaluate import (
     AGENT,
     BASELINES,
     EPISODES_SCHEMA,
@@ -54,35 +57,23 @@ from pipeline.evaluation import (
     suite_metrics,
     with_holdout_parts,
 )
-from pipeline.guidance import Guidance
-from pipeline.lexicon import default_lexicon
-from pipeline.machine import machine_description
-from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
-from pipeline.parting import suite_partings
-from pipeline.policies import ABLATIONS, trained_targets
-from pipeline.processes import die_with_parent
-from pipeline.stages import outputs, run_stage
-from pipeline.suites import evaluation_suites, paper_average, through_bottom_sides
-
-EPISODES_FILE = "episodes.parquet"
-# The agent's success and faithful success per suite, one small metrics file each (DVC metrics).
-HEADLINE_FILES = {"success_rate": "success.json", "faithful_rate": "faithful.json"}
-HOLDOUT_REST = next(name for name, through in HOLDOUT_PARTS.items() if not through)  # in PARTS_FILE only
-MACHINE_FILE = "machine.json"  # where the agent trained and where it was evaluated
-PARTS_FILE = "holdout_parts.json"  # the agent on the holdout's paths through bottom left or right, and the rest
-SAME_START = "same_start"  # the job of the agent's flights from one env seed per episode (pipeline.parting)
-SAME_START_FILE = "same_start.json"
-
-
-def metrics_file(curriculum: str, condition: str, folder=None):
-    """Where the summary of one condition (the agent, a baseline or an ablation) of a curriculum is
-    written (in its report folder, or in ``folder`` while the stage builds it)."""
-    folder = outputs.EVAL_REPORT / curriculum if folder is None else folder
-    if condition == AGENT:
-        return folder / "metrics.json"
-    if condition in BASELINES:
-        return folder / f"{condition}.json"
-    return folder / ABLATIONS_DIR / f"{condition}.json"
+from pipeline.evaluation.layout import (
+    EPISODES_FILE,
+    HEADLINE_FILES,
+    HOLDOUT_REST,
+    MACHINE_FILE,
+    PARTS_FILE,
+    SAME_START,
+    SAME_START_FILE,
+    metrics_file,
+)
+from pipeline.evaluation.parting import suite_partings
+from pipeline.evaluation.plan import evaluation_suites
+from pipeline.evaluation.policies import ABLATIONS, trained_targets
+from pipeline.language.lexicon import default_lexicon
+from pipeline.language.suites import paper_average, through_bottom_sides
+from pipeline.stages import run_stage
+from pipeline.training.agents import checked_agent_record, load_agent
 
 
 def write_json(file, document: dict) -> None:
@@ -94,7 +85,7 @@ def fly_condition(curriculum: str, condition: str, generated: bool | None) -> li
     """Every episode of one condition (the agent, a baseline or an ablation) on the curriculum's
     fixed suites, or, with ``generated``, on its generated ones (the holdout). :data:`SAME_START`:
     the agent on every suite, ``evaluate.ablation_episodes`` a path, each episode's paths from one
-    env seed (``pipeline.parting``); ``generated`` is None."""
+    env seed (``pipeline.evaluation.parting``); ``generated`` is None."""
     params = load_params()
     course = params.curriculum(curriculum)
     languages = course.languages

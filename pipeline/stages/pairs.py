@@ -1,6 +1,6 @@
 """Stage ``pairs``: true/false image-text pairs from the collected frames, to ``data/pairs/``.
 
-Output: ``data/pairs/pairs.parquet`` (schema ``pipeline.datasets.PAIRS_SCHEMA``): for each language,
+Output: ``data/pairs/pairs.parquet`` (schema ``pipeline.embedding.datasets.PAIRS_SCHEMA``): for each language,
 ``pairs.per_language`` pairs (the paper: 876), half true (label 1: the text names the frame's
 region) and half false (label -1: another region's text, the 8 other regions used evenly). Pairs
 are spread evenly over the 9 frame regions; a frame is used at most once per language, and by
@@ -13,11 +13,12 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_table, write_table
-from pipeline.lexicon import default_lexicon
-from pipeline.params import SPLITS, PairsParams, load_params
-from pipeline.regions import REGIONS
-from pipeline.stages import outputs, run_stage
+from pipeline.config.params import SPLITS, PairsParams, load_params
+from pipeline.core import outputs
+from pipeline.embedding.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, DatasetError, read_table, write_table
+from pipeline.grid.regions import REGIONS
+from pipeline.language.lexicon import default_lexicon
+from pipeline.stages import run_stage
 
 
 def assign_splits(frame_ids: np.ndarray, regions: np.ndarray, shares: dict[str, float], rng) -> dict[int, str]:

@@ -17,9 +17,10 @@ import matplotlib.pyplot as plt  # headless: falls back to the Agg backend
 import pandas as pd
 from matplotlib.patches import Rectangle
 
-from pipeline.agents import load_agent
-from pipeline.datasets import read_table
-from pipeline.evaluation import (
+from pipeline.config.params import Params, load_params
+from pipeline.core import outputs
+from pipeline.embedding.datasets import read_table
+from pipeline.evaluation.evaluate import (
     AGENT,
     BASELINES,
     EPISODES_SCHEMA,
@@ -29,17 +30,18 @@ from pipeline.evaluation import (
     suite_metrics,
     with_holdout_parts,
 )
-from pipeline.flight import flight_images, fly, write_gif
-from pipeline.lexicon import parse_instruction
-from pipeline.params import Params, load_params
-from pipeline.parting import PART_DISTANCE, summary_table
-from pipeline.plots import save_figure
-from pipeline.policies import ABLATIONS
-from pipeline.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center
-from pipeline.reward import LEG_ON_PAD_REWARD
-from pipeline.stages import outputs, run_stage
-from pipeline.stages.evaluate import EPISODES_FILE, SAME_START_FILE, metrics_file
-from pipeline.suites import evaluation_suites, through_bottom_sides
+from pipeline.evaluation.flight import flight_images, fly, write_gif
+from pipeline.evaluation.layout import EPISODES_FILE, SAME_START_FILE, metrics_file
+from pipeline.evaluation.parting import PART_DISTANCE, summary_table
+from pipeline.evaluation.plan import evaluation_suites
+from pipeline.evaluation.policies import ABLATIONS
+from pipeline.grid.regions import PAD_X, PAD_Y, REGIONS, WORLD_H, WORLD_W, region_bounds, region_center
+from pipeline.lander.reward import LEG_ON_PAD_REWARD
+from pipeline.language.lexicon import parse_instruction
+from pipeline.language.suites import through_bottom_sides
+from pipeline.results.plots import save_figure
+from pipeline.stages import run_stage
+from pipeline.training.agents import load_agent
 
 CURVES = ("success_rate", "mean_reward", "completion", "mean_length")
 PAD_HALF_WIDTH = 2.0  # LunarLander's helipad: 2 of its 10 terrain chunks of 2 world units
@@ -352,14 +354,14 @@ def write_report(params, page_file, figures) -> int:
             + f", {params.evaluate.episodes} evaluation episodes "
             f"per path). Machine: {machine}. Every number below comes from this run's files in `reports/`.",
             "",
-            "Rewards are the paper's reward (`pipeline/reward.py`), whatever the agent was trained on, in two "
+            "Rewards are the paper's reward (`pipeline/lander/reward.py`), whatever the agent was trained on, in two "
             "readings of the same flights: *reward* is the paper reading (-1 for a step that moves away from the "
             "target or leaves the leg's regions, a diagonal leg's corner regions included; 0 otherwise, at rest "
             "too), *strict reward* charges every step that does not close on the target or is outside the last "
             "waypoint's and the target's regions; *paper published* is the paper's own number. Success is every "
             "waypoint reached in order and a landing that held; faithful success "
             f"is a success that never strays more than {SLIP_STEPS} steps into a region off its path (a diagonal "
-            "leg's corner cut allowed; `pipeline/evaluation.py`). Rates carry 95% Wilson intervals over the "
+            "leg's corner cut allowed; `pipeline/evaluation/evaluate.py`). Rates carry 95% Wilson intervals over the "
             "episodes. The pilot is the scripted oracle; the *tour* is the pilot flying one fixed tour whatever the "
             "instruction (text-blind: what success is worth without reading). The ablations are the same agent "
             "with its target text embedding set to 0 (*text zeroed*), another region's (*text shuffled*), the "

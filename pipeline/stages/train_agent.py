@@ -11,10 +11,10 @@ training is one process on one thread whatever the others do, so its result is t
 * ``reports/training/<curriculum>/``: dvclive evaluation and training curves against env steps
   (reward, episode length, success rate: the paper's Figure 7, as DVC plots), and in
   ``diagnostics/`` SB3's own training diagnostics (losses, entropy coefficient, learning rate,
-  fps: ``pipeline.agents.TrainingDiagnostics``), a dvclive folder of its own, so that
+  fps: ``pipeline.training.agents.TrainingDiagnostics``), a dvclive folder of its own, so that
   ``dvc metrics show`` keeps to the evaluation;
 * ``models/checkpoints/<curriculum>/`` (not a DVC output, git-ignored): a checkpoint every
-  ``training.checkpoint_every`` steps (``pipeline.agents.Checkpoint``); a run killed at any moment
+  ``training.checkpoint_every`` steps (``pipeline.training.agents.Checkpoint``); a run killed at any moment
   resumes from the last one and ends as if never stopped (weights, curves, evaluation). A finished
   training leaves a copy of its outputs there instead, which a rerun of a stage stopped before its
   other curricula finished restores rather than training again; the stage removes the folder when
@@ -47,21 +47,21 @@ from dvclive import Live
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from tqdm import tqdm
 
-from pipeline.agents import MODEL_FILE, RECORD_FILE, make_model
-from pipeline.algorithms import discount
-from pipeline.callbacks import GuidedEvalCallback, TrainingDiagnostics
-from pipeline.checkpoints import DIGESTS, Checkpoint, checkpoint_folders, folder_digests, resume
-from pipeline.errors import PipelineError
-from pipeline.guidance import SENSORS, Guidance
-from pipeline.integrity import check_keyed_digests, file_md5
-from pipeline.machine import machine_description, use_torch_threads
-from pipeline.params import PARAMS_FILE, Params, ParamsError, load_params
-from pipeline.processes import die_with_parent
-from pipeline.shaping import Shaping
-from pipeline.stages import outputs, run_stage
-from pipeline.suites import route_generator
-from pipeline.training_envs import make_training_env
-from pipeline.warmup import clone_pilot, pilot_cloning, pilot_warmup
+from pipeline.config.params import PARAMS_FILE, Params, ParamsError, load_params
+from pipeline.core import outputs
+from pipeline.core.errors import PipelineError
+from pipeline.core.integrity import check_keyed_digests, file_md5
+from pipeline.core.machine import machine_description, use_torch_threads
+from pipeline.core.processes import die_with_parent
+from pipeline.embedding.guidance import SENSORS, Guidance
+from pipeline.evaluation.plan import route_generator
+from pipeline.lander.shaping import Shaping
+from pipeline.stages import run_stage
+from pipeline.training.agents import MODEL_FILE, RECORD_FILE, discount, make_model
+from pipeline.training.callbacks import GuidedEvalCallback, TrainingDiagnostics
+from pipeline.training.checkpoints import DIGESTS, Checkpoint, checkpoint_folders, folder_digests, resume
+from pipeline.training.envs import make_training_env
+from pipeline.training.warmup import clone_pilot, pilot_cloning, pilot_warmup
 
 CHECKPOINTS_VARIABLE = "GUIDED_LANDER_CHECKPOINTS"
 JOBS_VARIABLE = "GUIDED_LANDER_JOBS"  # how many curricula train at once (default: all of them)
@@ -196,8 +196,8 @@ def restore_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> 
 
 def _start_pool_process(stage_pid: int) -> None:
     """A pool process's initializer: it dies with the stage's process, however that ends
-    (``pipeline.processes``); and it may start processes: a Pool's processes are daemons, which may
-    not, and a training with ``workers`` > 1 starts its env workers (``pipeline.workers``), which
+    (``pipeline.core.processes``); and it may start processes: a Pool's processes are daemons, which may
+    not, and a training with ``workers`` > 1 starts its env workers (``pipeline.training.workers``), which
     die with it in turn."""
     die_with_parent(stage_pid)
     multiprocessing.current_process().daemon = False

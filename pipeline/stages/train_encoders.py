@@ -5,7 +5,7 @@ batch 64 and up to 600 epochs (the paper's values), learning rate 3e-4 (the pape
 some seeds under 0.97 pair accuracy), with early stopping on the validation loss; the best epoch's
 weights are kept. Every value is in ``params.yaml``.
 
-Outputs: ``models/encoders/`` (weights, vocabulary, config; ``pipeline.encoders``) and
+Outputs: ``models/encoders/`` (weights, vocabulary, config; ``pipeline.embedding.encoders``) and
 ``reports/encoders/`` (dvclive: loss curves as DVC plots, the paper's Figure 6, and a summary).
 """
 
@@ -22,11 +22,12 @@ import torch
 from dvclive import Live
 from tqdm import tqdm
 
-from pipeline.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, load_frames, read_table
-from pipeline.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, ImageEncoder
-from pipeline.machine import use_torch_threads
-from pipeline.params import EncodersParams, load_params
-from pipeline.stages import outputs, run_stage
+from pipeline.config.params import EncodersParams, load_params
+from pipeline.core import outputs
+from pipeline.core.machine import use_torch_threads
+from pipeline.embedding.datasets import FRAMES_SCHEMA, PAIRS_SCHEMA, check_pairs, load_frames, read_table
+from pipeline.embedding.encoders import BimodalEncoder, CharVocabulary, EncoderConfig, ImageEncoder
+from pipeline.stages import run_stage
 
 
 @dataclass

@@ -1,0 +1,95 @@
+"""Checks that a file is the one that was written, before it is unpickled.
+
+SB3's ``load`` and ``pickle.load`` run whatever a file holds, so an agent or checkpoint is read only
+once its bytes are known to be the ones recorded for it:
+
+* an agent's ``model.zip`` against the md5 its record (``agent.json``) or ``models/shipped/shipped.json``
+  holds (:func:`check_md5`), as DVC records outputs;
+* a checkpoint's files against keyed digests (HMAC-SHA256) written beside them (:func:`keyed_digest`):
+  a checkpoint folder may be shared (``$GUIDED_LANDER_CHECKPOINTS``), and a plain digest there could be
+  recomputed by anyone who can write the folder. The key is this user's, made on first use in
+  ``$XDG_CONFIG_HOME/guided-lander/checkpoint.key`` (default ``~/.config``), readable by this user
+  only; a checkpoint made under another key is not resumed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import os
+import secrets
+from pathlib import Path
+
+from pipeline.core.errors import PipelineError
+
+KEY_FILE = Path("guided-lander") / "checkpoint.key"
+CHUNK = 1 << 20
+
+
+class IntegrityError(PipelineError):
+    """A file is not the one recorded for it: damaged, replaced, or from elsewhere."""
+
+
+def file_md5(file: Path) -> str:
+    """The md5 of ``file``'s bytes, as DVC computes it."""
+    digest = hashlib.md5()
+    with open(file, "rb") as f:
+        while chunk := f.read(CHUNK):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def check_md5(file: Path, expected: str | None, made_by: str) -> None:
+    """Raise :class:`IntegrityError`, naming ``file`` and the stage or command ``made_by`` that makes
+    it, unless the file's md5 is ``expected`` (None: nothing was recorded to check it against)."""
+    file = Path(file)
+    if expected is None:
+        raise IntegrityError(f"{file} has no md5 recorded to check it against before loading; {made_by} makes it anew")
+    actual = file_md5(file)
+    if actual != expected:
+        raise IntegrityError(
+            f"{file} is damaged or was replaced: md5 {actual}, recorded {expected}; {made_by} makes it anew"
+        )
+
+
+def _key() -> bytes:
+    config = Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config")
+    path = config / KEY_FILE
+    try:
+        return bytes.fromhex(path.read_text().strip())
+    except (OSError, ValueError):
+        pass
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    partial = path.with_name(f".{path.name}.{os.getpid()}")
+    fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as file:
+        file.write(secrets.token_hex(32) + "\n")
+    try:
+        os.link(partial, path)  # the first process to make the key wins; the others read it
+    except FileExistsError:
+        pass
+    finally:
+        partial.unlink()
+    return bytes.fromhex(path.read_text().strip())
+
+
+def keyed_digest(file: Path) -> str:
+    """HMAC-SHA256 of ``file``'s bytes under this user's key."""
+    digest = hmac.new(_key(), digestmod=hashlib.sha256)
+    with open(file, "rb") as f:
+        while chunk := f.read(CHUNK):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def check_keyed_digests(folder: Path, digests: dict[str, str]) -> None:
+    """Raise :class:`IntegrityError` unless every file named in ``digests`` (names relative to
+    ``folder``, none outside it) has its recorded keyed digest."""
+    if not digests:
+        raise IntegrityError(f"{folder} records no digests of its files")
+    for name, expected in digests.items():
+        file = Path(folder) / name
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise IntegrityError(f"{folder} names a file outside it: {name!r}")
+        if not hmac.compare_digest(keyed_digest(file), str(expected)):
+            raise IntegrityError(f"{file} does not match its recorded digest (damaged, replaced, or another user's)")

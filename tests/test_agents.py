@@ -363,7 +363,7 @@ def test_training_leaves_no_sb3_folder_in_the_temp_directory(name, params, guida
 def test_a_new_algorithm_is_a_registry_entry_and_a_params_section(default_params_document, guidance, monkeypatch):
     from stable_baselines3 import TD3
 
-    from pipeline import algorithms
+    from pipeline.config import algorithms
     from pipeline.training.agents import make_model
     from pipeline.training.envs import make_training_env
     from pipeline.training.warmup import pilot_warmup

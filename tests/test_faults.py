@@ -397,3 +397,76 @@ def test_a_gif_gets_the_mode_the_umask_gives_also_over_an_existing_file(umask, t
     finally:
         os.umask(old)
     assert target.stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+# --- The finished copy a stopped train_agent keeps: restored only as it was written ---------------
+
+
+@pytest.fixture
+def finished_copy(tmp_path, monkeypatch):
+    """A finished training's outputs kept by keep_finished, under a key of the test's own."""
+    from pipeline.stages.train_agent import keep_finished
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    model, report = tmp_path / "out" / "model", tmp_path / "out" / "report"
+    model.mkdir(parents=True)
+    report.mkdir(parents=True)
+    (model / "model.zip").write_bytes(b"the trained model")
+    (model / "agent.json").write_text(json.dumps({"model_md5": "m"}))
+    (report / "metrics.json").write_text("{}")
+    run = {"curriculum": "telugu", "seed": 0}
+    checkpoints = tmp_path / "checkpoints"
+    checkpoints.mkdir()
+    keep_finished(checkpoints, run, {"model": model, "report": report})
+    return checkpoints, run, {"model": tmp_path / "restored" / "model", "report": tmp_path / "restored" / "report"}
+
+
+def test_an_untouched_finished_copy_is_restored_byte_for_byte(finished_copy):
+    from pipeline.stages.train_agent import restore_finished
+
+    checkpoints, run, folders = finished_copy
+    assert restore_finished(checkpoints, run, folders)
+    assert (folders["model"] / "model.zip").read_bytes() == b"the trained model"
+
+
+def test_a_forged_finished_copy_is_set_aside_not_restored(finished_copy, capsys):
+    """The attack: another model.zip (one that would run code when loaded), its md5 in agent.json,
+    and both files dropped from the record's digests, which were the only ones checked."""
+    from pipeline.stages.train_agent import restore_finished
+
+    checkpoints, run, folders = finished_copy
+    finished = checkpoints / "finished"
+    (finished / "model" / "model.zip").write_bytes(b'{"policy": {":serialized:": "pickle"}}')
+    (finished / "model" / "agent.json").write_text(json.dumps({"model_md5": "forged"}))
+    record_file = finished / "checkpoint.json"
+    record = json.loads(record_file.read_text())
+    for name in ("model/model.zip", "model/agent.json"):
+        del record["digests"][name]
+    record_file.write_text(json.dumps(record))
+    assert not restore_finished(checkpoints, run, folders)
+    assert not folders["model"].exists() and not finished.exists()
+    assert (checkpoints / "damaged-finished" / "model" / "model.zip").is_file()
+    assert "set aside" in capsys.readouterr().err
+
+
+def test_a_finished_copy_whose_files_are_complete_but_unlisted_is_refused(finished_copy):
+    """The record's own seal holds even when its digests are left whole: a file added is refused."""
+    from pipeline.stages.train_agent import restore_finished
+
+    checkpoints, run, folders = finished_copy
+    (checkpoints / "finished" / "model" / "extra.pkl").write_bytes(b"more")
+    assert not restore_finished(checkpoints, run, folders)
+
+
+def test_a_damaged_finished_copy_is_set_aside_and_the_stage_trains_again(finished_copy):
+    """One flipped byte: an IntegrityError, which used to end every rerun with status 2."""
+    from pipeline.stages.train_agent import restore_finished
+
+    checkpoints, run, folders = finished_copy
+    model = checkpoints / "finished" / "model" / "model.zip"
+    data = bytearray(model.read_bytes())
+    data[3] ^= 0xFF
+    model.write_bytes(bytes(data))
+    assert not restore_finished(checkpoints, run, folders)
+    assert (checkpoints / "damaged-finished").is_dir() and not (checkpoints / "finished").exists()
+    assert not restore_finished(checkpoints, run, folders)  # the next run finds nothing to restore

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
 import os
 import secrets
 from pathlib import Path
@@ -80,6 +81,25 @@ def keyed_digest(file: Path) -> str:
         while chunk := f.read(CHUNK):
             digest.update(chunk)
     return digest.hexdigest()
+
+
+RECORD_MAC = "record_mac"  # in a record: the keyed digest of the rest of it
+
+
+def _record_bytes(record: dict) -> bytes:
+    return json.dumps({k: v for k, v in record.items() if k != RECORD_MAC}, sort_keys=True).encode()
+
+
+def sealed(record: dict) -> dict:
+    """``record`` with its own keyed digest added: a record no one without the key can alter."""
+    return {**record, RECORD_MAC: hmac.new(_key(), _record_bytes(record), hashlib.sha256).hexdigest()}
+
+
+def check_sealed(record: dict, file: Path) -> None:
+    """Raise :class:`IntegrityError` unless ``record`` (read from ``file``) is one :func:`sealed` made."""
+    expected = hmac.new(_key(), _record_bytes(record), hashlib.sha256).hexdigest()
+    if not hmac.compare_digest(expected, str(record.get(RECORD_MAC, ""))):
+        raise IntegrityError(f"{file} is not the record this user's key sealed (altered, or another user's)")
 
 
 def check_keyed_digests(folder: Path, digests: dict[str, str]) -> None:

@@ -50,7 +50,7 @@ from tqdm import tqdm
 from pipeline.config.params import PARAMS_FILE, Params, ParamsError, load_params
 from pipeline.core import outputs
 from pipeline.core.errors import PipelineError
-from pipeline.core.integrity import check_keyed_digests, file_md5
+from pipeline.core.integrity import RECORD_MAC, IntegrityError, check_keyed_digests, check_sealed, file_md5, sealed
 from pipeline.core.machine import machine_description, use_torch_threads
 from pipeline.core.processes import die_with_parent
 from pipeline.embedding.guidance import SENSORS, Guidance
@@ -166,7 +166,7 @@ def keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> Non
     partial.mkdir(parents=True)
     for name, folder in folders.items():
         shutil.copytree(folder, partial / name)
-    record = {**run, DIGESTS: folder_digests(partial)}
+    record = sealed({**run, DIGESTS: folder_digests(partial)})
     (partial / Checkpoint.RECORD).write_text(json.dumps(record, indent=2) + "\n")
     shutil.rmtree(checkpoints / FINISHED, ignore_errors=True)
     partial.rename(checkpoints / FINISHED)
@@ -176,17 +176,30 @@ def keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> Non
 
 def restore_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> bool:
     """Put back the outputs :func:`keep_finished` kept of the same ``run``, byte for byte; False if
-    there are none."""
+    there are none. The copy is restored only if its record is the one this user's key sealed and
+    every file in it, and no other, has the keyed digest the record gives: a copy in a shared
+    ``$GUIDED_LANDER_CHECKPOINTS`` could otherwise hand ``fly`` a model file that runs code when
+    loaded. A copy that fails is set aside (``damaged-finished``) and the curriculum trained again."""
     finished = checkpoints / FINISHED
     if not finished.exists():  # the usual case: no stopped run of the stage finished this curriculum
         return False
+    record_file = finished / Checkpoint.RECORD
     try:
-        record = json.loads((finished / Checkpoint.RECORD).read_text())
-        if {k: v for k, v in record.items() if k != DIGESTS} != run:
+        record = json.loads(record_file.read_text())
+        if not isinstance(record, dict):
+            raise IntegrityError(f"{record_file} is not a record")
+        if {k: v for k, v in record.items() if k not in (DIGESTS, RECORD_MAC)} != run:
             return False  # another run's
+        check_sealed(record, record_file)
         check_keyed_digests(finished, record.get(DIGESTS))
-    except (OSError, ValueError) as error:  # IntegrityError among them: trained again, not restored
-        print(f"train_agent: not restoring {finished}: {error}", file=sys.stderr)
+        files = {f.relative_to(finished).as_posix() for f in finished.rglob("*") if f.is_file() or f.is_symlink()}
+        if files - {Checkpoint.RECORD} != set(record[DIGESTS]):
+            raise IntegrityError(f"{finished} holds other files than its record lists")
+    except (OSError, ValueError, IntegrityError) as error:
+        damaged = finished.with_name(f"damaged-{FINISHED}")
+        shutil.rmtree(damaged, ignore_errors=True)
+        finished.rename(damaged)
+        print(f"train_agent: not restoring {finished} ({error}); set aside as {damaged}", file=sys.stderr)
         return False
     for name, folder in folders.items():
         shutil.rmtree(folder, ignore_errors=True)

@@ -86,27 +86,33 @@ def keyed_digest(file: Path) -> str:
 RECORD_MAC = "record_mac"  # in a record: the keyed digest of the rest of it
 
 
-def _record_bytes(record: dict) -> bytes:
-    return json.dumps({k: v for k, v in record.items() if k != RECORD_MAC}, sort_keys=True).encode()
+def _record_mac(record: dict) -> str:
+    """The keyed digest of ``record`` without its own :data:`RECORD_MAC`."""
+    rest = json.dumps({k: v for k, v in record.items() if k != RECORD_MAC}, sort_keys=True).encode()
+    return hmac.new(_key(), rest, hashlib.sha256).hexdigest()
 
 
 def sealed(record: dict) -> dict:
     """``record`` with its own keyed digest added: a record no one without the key can alter."""
-    return {**record, RECORD_MAC: hmac.new(_key(), _record_bytes(record), hashlib.sha256).hexdigest()}
+    return {**record, RECORD_MAC: _record_mac(record)}
 
 
 def check_sealed(record: dict, file: Path) -> None:
     """Raise :class:`IntegrityError` unless ``record`` (read from ``file``) is one :func:`sealed` made."""
-    expected = hmac.new(_key(), _record_bytes(record), hashlib.sha256).hexdigest()
-    if not hmac.compare_digest(expected, str(record.get(RECORD_MAC, ""))):
+    if not hmac.compare_digest(_record_mac(record), str(record.get(RECORD_MAC, ""))):
         raise IntegrityError(f"{file} is not the record this user's key sealed (altered, or another user's)")
 
 
-def check_keyed_digests(folder: Path, digests: dict[str, str]) -> None:
+def check_keyed_digests(folder: Path, digests: dict[str, str], record: str | None = None) -> None:
     """Raise :class:`IntegrityError` unless every file named in ``digests`` (names relative to
-    ``folder``, none outside it) has its recorded keyed digest."""
+    ``folder``, none outside it) has its recorded keyed digest; given the name of the ``record`` that
+    lists them, also unless the folder holds no other file than those and the record."""
     if not digests:
         raise IntegrityError(f"{folder} records no digests of its files")
+    if record is not None:
+        files = {f.relative_to(folder).as_posix() for f in Path(folder).rglob("*") if f.is_file() or f.is_symlink()}
+        if files - {record} != set(digests):
+            raise IntegrityError(f"{folder} holds other files than its record lists")
     for name, expected in digests.items():
         file = Path(folder) / name
         if Path(name).is_absolute() or ".." in Path(name).parts:

@@ -191,10 +191,7 @@ def restore_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> 
         if {k: v for k, v in record.items() if k not in (DIGESTS, RECORD_MAC)} != run:
             return False  # another run's
         check_sealed(record, record_file)
-        check_keyed_digests(finished, record.get(DIGESTS))
-        files = {f.relative_to(finished).as_posix() for f in finished.rglob("*") if f.is_file() or f.is_symlink()}
-        if files - {Checkpoint.RECORD} != set(record[DIGESTS]):
-            raise IntegrityError(f"{finished} holds other files than its record lists")
+        check_keyed_digests(finished, record.get(DIGESTS), Checkpoint.RECORD)
     except (OSError, ValueError, IntegrityError) as error:
         damaged = finished.with_name(f"damaged-{FINISHED}")
         shutil.rmtree(damaged, ignore_errors=True)

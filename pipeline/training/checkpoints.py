@@ -20,7 +20,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.config.algorithms import algorithm
-from pipeline.core.integrity import IntegrityError, check_keyed_digests, keyed_digest
+from pipeline.core.integrity import check_keyed_digests, keyed_digest
 from pipeline.training.agents import quiet
 from pipeline.training.callbacks import next_multiple
 from pipeline.training.warmup import PilotWarmup, piloted
@@ -207,9 +207,7 @@ def resume(folder: Path, run: dict, name: str, backend: str, env, warmup: PilotW
             record = json.loads((candidate / Checkpoint.RECORD).read_text())
             if {k: record.get(k) for k in run} != run:
                 continue  # another run's
-            check_keyed_digests(candidate, record.get(DIGESTS))  # before anything in it is unpickled
-            if set(record[DIGESTS]) != {f.name for f in candidate.iterdir() if f.name != Checkpoint.RECORD}:
-                raise IntegrityError(f"{candidate} holds other files than it records")
+            check_keyed_digests(candidate, record.get(DIGESTS), Checkpoint.RECORD)  # before anything is unpickled
             cls = piloted(algorithm(name, backend)) if warmup else algorithm(name, backend)
             model = quiet(cls.load(candidate / Checkpoint.MODEL, env=env, force_reset=False))
             if warmup:

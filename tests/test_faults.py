@@ -1,10 +1,12 @@
 """Faults a user or a machine brings: stopped stages, damaged or replaced files, shared checkpoint
 folders, absurd params and arguments. Each is met before any work, or leaves what was there whole."""
 
+import errno
 import hashlib
 import json
 import os
 import pickle
+import re
 import shutil
 import signal
 import subprocess
@@ -16,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import psutil
 import pytest
+import torch
 import yaml
 from conftest import ROOT, policy_parameters, tiny_document
 from PIL import Image
@@ -146,6 +149,52 @@ def test_damaged_encoder_weights_are_a_one_line_error_naming_the_stage(encoder_d
         Guidance(damaged)
 
 
+@pytest.mark.parametrize(
+    "change, reason",
+    [
+        ({"image_hidden": 100_000_000}, r"'image_hidden' must be an integer in \[1, 4096\], not 100000000"),
+        ({"downsample": "x"}, r"'downsample' must be an integer in \[1, 200\], not 'x'"),
+        ({"channels": [16, True]}, r"'channels' must be integers in \[1, 4096\]"),
+        ({"frame_shape": [100, 300, 3]}, r"'frame_shape' must be \[200, 300, 3\]"),
+        ({"layers": 3}, r"unknown key\(s\) \['layers'\]"),
+    ],
+)
+def test_an_edited_encoder_config_is_blamed_on_config_json(change, reason, encoder_dir, tmp_path):
+    damaged = tmp_path / "encoders"
+    shutil.copytree(encoder_dir, damaged)
+    config = damaged / "config.json"
+    config.write_text(json.dumps({**json.loads(config.read_text()), **change}))
+    with pytest.raises(PipelineError, match=f"config.json is damaged \\(ValueError: {reason}"):
+        Guidance(damaged)
+
+
+def test_flipped_bytes_inside_the_weights_are_refused_by_every_reader(default_params_document, encoder_dir, tmp_path):
+    """64 bytes flipped in the middle of a tensor: torch.load reads other weights without a word; the
+    archive's CRC-32 does not match. The embedding report, which checks no agent's record, refuses them."""
+    folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
+    weights = folder / outputs.ENCODERS / "weights.pt"
+    data = bytearray(weights.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 64] = bytes(b ^ 0xFF for b in data[middle : middle + 64])
+    weights.write_bytes(bytes(data))
+    with pytest.raises(
+        PipelineError, match=r"weights.pt is damaged \(ValueError: its record .* does not match its CRC-32"
+    ):
+        Guidance(folder / outputs.ENCODERS)
+    result = run_stage(folder, "embedding_report")
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "weights.pt is damaged" in result.stderr and "CRC-32" in result.stderr
+
+
+def test_a_pickle_in_the_weights_is_refused_without_pytorchs_advice_to_run_it(encoder_dir, tmp_path):
+    damaged = tmp_path / "encoders"
+    shutil.copytree(encoder_dir, damaged)
+    torch.save({"payload": Path("x")}, damaged / "weights.pt")  # a valid archive holding more than tensors
+    with pytest.raises(PipelineError) as error:
+        Guidance(damaged)
+    assert "weights_only" not in str(error.value) and "it holds more than tensors" in str(error.value)
+
+
 def test_a_stage_given_damaged_inputs_ends_on_one_line(default_params_document, encoder_dir, tmp_path):
     folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
     weights = folder / outputs.ENCODERS / "weights.pt"
@@ -262,14 +311,90 @@ def test_the_collect_stage_failing_half_way_keeps_the_previous_frames(default_pa
     def encode_until_the_disk_is_full(extension, image):
         encoded.append(extension)
         if len(encoded) > 20:
-            raise OSError("No space left on device")
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # as write() meets it: no file named
         return encode(extension, image)
 
     monkeypatch.setattr(collect_stage.cv2, "imencode", encode_until_the_disk_is_full)
-    with pytest.raises(OSError, match="No space"):
+    with pytest.raises(outputs.WriteError, match=r"^cannot write data/\.raw\.building: No space left on device$"):
         collect_stage.main()
     assert snapshot(tmp_path / outputs.RAW) == before
     assert [p.name for p in (tmp_path / "data").iterdir()] == ["raw"]
+
+
+def test_a_stage_started_by_dvc_stops_when_dvc_is_killed(tmp_path):
+    """dvc killed (even with SIGKILL, which it cannot pass on), the stage it started stops too, through
+    its own clean-up, instead of finishing later and swapping in outputs no dvc.lock records."""
+    log = tmp_path / "stage.err"
+    stage = "from pipeline.stages import run_stage\nimport time\ndef main():\n    time.sleep(120)\nrun_stage(main)\n"
+    dvc = (
+        "import subprocess, sys\n"
+        f"child = subprocess.Popen([sys.argv[1], '-c', {stage!r}], stderr=open({str(log)!r}, 'w'))\n"
+        "print(child.pid, flush=True)\nchild.wait()\n"
+    )
+    parent = subprocess.Popen(
+        [PYTHON, "-c", dvc, PYTHON], env=stage_env(DVC_STAGE="train_agent"), stdout=subprocess.PIPE, text=True
+    )
+    child = psutil.Process(int(parent.stdout.readline()))
+    time.sleep(3)  # the stage is running main
+    parent.kill()
+    parent.wait()
+    gone, _ = psutil.wait_procs([child], timeout=20)
+    assert gone, "the stage outlived dvc"
+    assert "stopped; its previous outputs are as they were" in log.read_text()
+
+
+def test_a_read_only_output_folder_is_one_error_naming_it_before_anything_is_written(tmp_path, monkeypatch):
+    final = tmp_path / "reports" / "data"
+    final.mkdir(parents=True)
+    (final / "old.txt").write_text("previous run")
+
+    def read_only(self, *args, **kwargs):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(self))
+
+    monkeypatch.setattr(Path, "mkdir", read_only)
+    refused = "^cannot write .*/reports/.data.building: Read-only file system$"
+    with pytest.raises(outputs.WriteError, match=refused), outputs.replacing(final):
+        raise AssertionError("the block must not run")
+    monkeypatch.undo()
+    assert snapshot(final) == {"old.txt": hashlib.md5(b"previous run").hexdigest()}
+
+
+@pytest.mark.parametrize(
+    "error, line",
+    [
+        (
+            "OSError(errno.EROFS, 'Read-only file system', 'reports/data/x.png')",
+            "cannot write reports/data/x.png: Read-only file system",
+        ),
+        ("OSError(errno.ENOSPC, 'No space left on device')", "cannot write its outputs: No space left on device"),
+        (
+            "outputs.WriteError('cannot write models/checkpoints/telugu: No space left on device')",
+            "cannot write models/checkpoints/telugu: No space left on device",
+        ),
+    ],
+)
+def test_a_write_the_machine_refuses_ends_a_stage_on_one_line(error, line, tmp_path):
+    program = (
+        "import errno\nfrom pipeline.core import outputs\nfrom pipeline.stages import run_stage\n"
+        f"def main():\n    raise {error}\nrun_stage(main)\n"
+    )
+    done = subprocess.run([PYTHON, "-c", program], cwd=tmp_path, env=stage_env(), capture_output=True, text=True)
+    assert done.returncode == 2 and done.stderr.splitlines() == [f"__main__: error: {line}"], done.stderr
+
+
+def test_a_full_checkpoint_disk_is_one_error_naming_the_folder(tmp_path, monkeypatch):
+    from pipeline.stages.train_agent import keep_finished
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    (tmp_path / "model").mkdir()
+    (tmp_path / "model" / "model.zip").write_bytes(b"model")
+
+    def full(source, destination, **kwargs):
+        raise shutil.Error([(source, str(destination), "[Errno 28] No space left on device")])
+
+    monkeypatch.setattr(shutil, "copytree", full)
+    with pytest.raises(outputs.WriteError, match="No space left on device"):
+        keep_finished(tmp_path / "checkpoints", {"seed": 0}, {"model": tmp_path / "model"})
 
 
 # --- 6. Params: unknown sections, upper bounds, memory ---------------------------------------------
@@ -295,6 +420,75 @@ def test_absurd_params_are_refused_naming_the_key(change, message, default_param
     change(document)
     with pytest.raises(ParamsError, match=message):
         parse_params(document)
+
+
+@pytest.mark.parametrize(
+    ("algo", "key", "value", "message"),
+    [
+        (
+            "sac",
+            "train_freq",
+            "abc",
+            r"'sac.hyperparameters.train_freq' must be an integer in \[1, 1000000000\], not 'abc'",
+        ),
+        ("sac", "ent_coef", "xyz", r"'sac.hyperparameters.ent_coef' must be a number in \[0, 100\] or 'auto'"),
+        ("ppo", "ent_coef", "auto", r"'ppo.hyperparameters.ent_coef' must be a number in \[0, 100\], not 'auto'"),
+        ("ppo", "clip_range", "abc", r"'ppo.hyperparameters.clip_range' must be a number in \(0, 1\], not 'abc'"),
+        ("sac", "gradient_steps", -100, r"'sac.hyperparameters.gradient_steps' must be an integer in \[1, .*\] or -1"),
+        ("ppo", "use_sde", "yes", r"'ppo.hyperparameters.use_sde' must be true or false, not 'yes'"),
+        ("ddpg", "learning_starts", 2.5, r"'ddpg.hyperparameters.learning_starts' must be an integer"),
+        ("sac", "replay_buffer_class", "DictReplayBuffer", r"must be null \(a class is set by code, not params\)"),
+    ],
+)
+def test_each_hyperparameter_is_typed_and_ranged(algo, key, value, message, default_params_document):
+    document = json.loads(json.dumps(default_params_document))
+    document[algo]["hyperparameters"][key] = value
+    with pytest.raises(ParamsError, match=message):
+        parse_params(document)
+
+
+def test_every_hyperparameter_the_registry_allows_has_a_rule_and_the_defaults_pass_it():
+    from pipeline.config.params import HYPERPARAMETER_RULES, HYPERPARAMETERS
+
+    assert set().union(*HYPERPARAMETERS.values()) == set(HYPERPARAMETER_RULES)
+    for value in ("auto", "auto_0.1", 0.05):
+        assert not HYPERPARAMETER_RULES["ent_coef"].refuses(value)
+    assert not HYPERPARAMETER_RULES["gradient_steps"].refuses(-1)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d["sac"].update(net_arch=[True]), r"'sac.net_arch' must be a list of layer sizes"),
+        (lambda d: d["collect"].update(noise=50.0), r"'collect.noise' must be a number in \[0.0, 2.0\]"),
+        (lambda d: d["collect"].update(boundary_margin=3.0), r"'collect.boundary_margin' must be a number in"),
+        (lambda d: d["encoders"].update(learning_rate=5.0), r"'encoders.learning_rate' must be a number in"),
+        (lambda d: d["ddpg"].update(action_noise_sigma=9.0), r"'ddpg.action_noise_sigma' must be a number in"),
+    ],
+)
+def test_absurd_settings_elsewhere_are_refused_naming_the_key(change, message, default_params_document):
+    document = json.loads(json.dumps(default_params_document))
+    change(document)
+    with pytest.raises(ParamsError, match=message):
+        parse_params(document)
+
+
+@pytest.mark.parametrize(
+    ("algo", "change", "key"),
+    [
+        ("sac", lambda d: d["sac"].update(net_arch=[100_000, 100_000]), "sac.net_arch"),
+        ("ppo", lambda d: d["ppo"]["hyperparameters"].update(n_steps=1_000_000_000), "ppo.hyperparameters.n_steps"),
+    ],
+)
+def test_networks_and_rollouts_the_memory_cannot_hold_are_refused_before_training(
+    algo, change, key, default_params_document
+):
+    document = json.loads(json.dumps(default_params_document))
+    document["algo"] = algo
+    change(document)
+    params = parse_params(document)
+    with pytest.raises(ParamsError, match=rf"'{re.escape(key)}' needs .* GiB, .* GiB in all .* free"):
+        check_memory(params, list(params.curricula), jobs=1)
 
 
 def test_the_paper_scale_run_passes_the_bounds(default_params_document):
@@ -470,3 +664,118 @@ def test_a_damaged_finished_copy_is_set_aside_and_the_stage_trains_again(finishe
     assert not restore_finished(checkpoints, run, folders)
     assert (checkpoints / "damaged-finished").is_dir() and not (checkpoints / "finished").exists()
     assert not restore_finished(checkpoints, run, folders)  # the next run finds nothing to restore
+
+
+# --- The checkpoint key: trouble with it is one error naming it, before anything is set aside ------
+
+
+@pytest.fixture
+def key_home(tmp_path, monkeypatch):
+    """A config folder of the test's own, and a checkpoint made under its key."""
+    from pipeline.core.integrity import key_file
+    from pipeline.training.checkpoints import DIGESTS, folder_digests
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    step = tmp_path / "checkpoints" / "step-000000000100"
+    step.mkdir(parents=True)
+    (step / Checkpoint.MODEL).write_bytes(b"a model")
+    run = {"algo": "sac", "seed": 0}
+    (step / Checkpoint.RECORD).write_text(json.dumps({**run, DIGESTS: folder_digests(step)}))
+    return key_file(), step, run
+
+
+@pytest.mark.parametrize(
+    "content, mode, reason",
+    [
+        ("zz\n", 0o600, "not hexadecimal"),
+        ("", 0o600, "holds 0 bytes, fewer than 32"),
+        ("00\n", 0o600, "holds 1 bytes, fewer than 32"),
+        (b"\xff\xfe".decode("latin-1"), 0o600, "cannot be read"),
+        ("ab" * 32 + "\n", 0o644, "may be read by others (mode 644)"),
+    ],
+)
+def test_a_bad_key_is_one_error_naming_it_and_the_checkpoints_stay(key_home, content, mode, reason):
+    from pipeline.core.integrity import CheckpointKeyError, checkpoint_key
+
+    key, step, run = key_home
+    before = snapshot(step.parent)
+    key.write_text(content, encoding="latin-1")
+    key.chmod(mode)
+    with pytest.raises(CheckpointKeyError, match=re.escape(reason)) as error:
+        checkpoint_key()
+    assert str(key) in str(error.value)
+    with pytest.raises(CheckpointKeyError):
+        resume(step.parent, run, "sac", "sb3", env=None)  # not "damaged": nothing set aside
+    assert snapshot(step.parent) == before and step.is_dir()
+
+
+def test_a_key_that_cannot_be_made_is_one_error_naming_it(tmp_path, monkeypatch):
+    from pipeline.core.integrity import CheckpointKeyError, checkpoint_key
+
+    blocked = tmp_path / "a-file"
+    blocked.write_text("not a folder")
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(blocked))
+    with pytest.raises(CheckpointKeyError, match="cannot be made .*XDG_CONFIG_HOME") as error:
+        checkpoint_key()
+    assert str(blocked / "guided-lander" / "checkpoint.key") in str(error.value)
+
+
+def test_a_key_made_on_first_use_is_32_bytes_this_user_alone_reads(tmp_path, monkeypatch):
+    from pipeline.core.integrity import checkpoint_key, key_file
+
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    key = checkpoint_key()
+    assert len(key) == 32 and key_file().stat().st_mode & 0o777 == 0o600
+    assert checkpoint_key() == key  # read, not made again
+
+
+def test_train_agent_with_a_bad_key_stops_before_a_checkpoint_is_touched(
+    default_params_document, encoder_dir, tmp_path
+):
+    folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
+    step = folder / outputs.CHECKPOINTS / "telugu" / "step-000000000100"
+    step.mkdir(parents=True)
+    (step / Checkpoint.RECORD).write_text("{}")
+    key = tmp_path / "config" / "guided-lander" / "checkpoint.key"
+    key.parent.mkdir(parents=True)
+    key.write_text("zz\n")
+    key.chmod(0o600)
+    command = [PYTHON, "-m", "pipeline.stages.train_agent", "telugu"]
+    env = stage_env(XDG_CONFIG_HOME=str(tmp_path / "config"))
+    done = subprocess.run(command, cwd=folder, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f"train_agent: error: the checkpoint key {key} is not hexadecimal: "
+        "remove it to have a new one made (checkpoints made under it are "
+        "then trained again)"
+    ]
+    assert (step / Checkpoint.RECORD).read_text() == "{}" and not list(step.parent.glob("damaged-*"))
+
+
+@pytest.mark.parametrize("linked", ["models/checkpoints/telugu", "models/checkpoints"])
+def test_a_checkpoint_folder_that_is_a_link_is_refused_before_anything_is_deleted(
+    linked, default_params_document, encoder_dir, tmp_path
+):
+    folder = project(tmp_path / "project", tiny_document(default_params_document), encoder_dir)
+    elsewhere = tmp_path / "elsewhere"
+    kept = elsewhere / "telugu" / "step-000000000100" if linked == "models/checkpoints" else elsewhere / "step-1"
+    kept.mkdir(parents=True)
+    (kept / "keep.txt").write_text("someone's")
+    (folder / linked).parent.mkdir(parents=True, exist_ok=True)
+    (folder / linked).symlink_to(elsewhere, target_is_directory=True)
+    done = run_stage(folder, "train_agent", "telugu")
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        f"train_agent: error: {Path(linked)} is a symbolic link (to {elsewhere}): checkpoints are kept only in a "
+        f"folder of their own; remove the link, or set {CHECKPOINTS_VARIABLE} to the folder it points to"
+    ]
+    assert (kept / "keep.txt").read_text() == "someone's"
+
+
+def test_a_shared_checkpoint_folder_may_be_reached_through_a_link(tmp_path, monkeypatch):
+    from pipeline.stages.train_agent import checkpoint_folder
+
+    (tmp_path / "real").mkdir()
+    (tmp_path / "link").symlink_to(tmp_path / "real", target_is_directory=True)
+    monkeypatch.setenv(CHECKPOINTS_VARIABLE, str(tmp_path / "link"))
+    assert checkpoint_folder(Path("unused"), "telugu", {"seed": 0}).parent == tmp_path / "real"

@@ -21,10 +21,13 @@ def test_the_default_params_are_valid():
         ({"pairs": {"per_language": 875}}, "'pairs.per_language' must be even"),
         (
             {"sac": {"hyperparameters": {"learning_rate": -1}}},
-            r"'sac.hyperparameters.learning_rate' must be a number in \(0, inf\)",
+            r"'sac.hyperparameters.learning_rate' must be a number in \(0, 1\], not -1",
         ),
         ({"ppo": {"hyperparameters": {"gamma": 1.5}}}, r"'ppo.hyperparameters.gamma' must be a number in \(0, 1\]"),
-        ({"ddpg": {"hyperparameters": {"batch_size": "big"}}}, "'ddpg.hyperparameters.batch_size' must be a number"),
+        (
+            {"ddpg": {"hyperparameters": {"batch_size": "big"}}},
+            "'ddpg.hyperparameters.batch_size' must be an integer in \\[1, 1000000\\], not 'big'",
+        ),
         (
             {"ddpg": {"backend": "sb3", "hyperparameters": {"qf_learning_rate": 1e-3}}},
             r"'ddpg.hyperparameters' has unknown \['qf_learning_rate'\]; allowed for sb3 ddpg: batch_size",
@@ -39,7 +42,7 @@ def test_the_default_params_are_valid():
         ),
         (
             {"sac": {"per_curriculum": {"telugu": {"batch_size": 0}}}},
-            r"'sac.per_curriculum.telugu.batch_size' must be a number in \[1, 1e\+06\]",
+            r"'sac.per_curriculum.telugu.batch_size' must be an integer in \[1, 1000000\]",
         ),
         ({"sac": {"per_curriculum": [128]}}, r"'sac.per_curriculum' must map curricula .* not \[128\]"),
         (

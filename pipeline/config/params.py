@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
@@ -17,6 +18,7 @@ import yaml
 
 from pipeline.config.algorithms import ALGORITHMS, BACKENDS, RESERVED_HYPERPARAMETERS  # noqa: F401  (re-exported)
 from pipeline.core.errors import PARAMS_FILE, ParamsError, PipelineError  # noqa: F401  (re-exported)
+from pipeline.grid.regions import REGION_H
 from pipeline.grid.routes import MAX_WAYPOINTS, MIN_WAYPOINTS
 from pipeline.language.lexicon import InstructionError, default_lexicon
 from pipeline.language.suites import suite_languages, suite_names
@@ -35,6 +37,8 @@ MAX_PAIRS = 10_000_000  # pairs per language
 MAX_EPOCHS = 100_000
 MAX_BATCH = 1_000_000
 MAX_ENVS = 1024
+MAX_ACTION_NOISE = 2.0  # a noise's standard deviation: actions are clipped to [-1, 1], more is all clipping
+MAX_LAYER = 1_000_000  # units of one layer (the memory the networks need is checked before training)
 MAX_BUFFER = 1_000_000_000  # replay buffer transitions (the memory it needs is checked before training)
 # The top-level sections besides one per algorithm of the registry (pipeline.config.algorithms).
 SECTIONS = ("seed", "collect", "pairs", "data_report", "encoders", "algo", "curricula", "training", "evaluate")
@@ -131,9 +135,9 @@ class CollectParams(_Recorded):
     """Frames kept per region (balanced sampling)."""
     frame_every: int = limits(1, 1000)
     """Only every n-th step of an episode is a candidate frame (neighbouring frames look alike)."""
-    noise: float = limits(0.0)
+    noise: float = limits(0.0, MAX_ACTION_NOISE)
     """Standard deviation of the pilot's action noise (diverse positions, tilts, flames)."""
-    boundary_margin: float = limits(0.0)
+    boundary_margin: float = limits(0.0, REGION_H / 2)  # more, and no point of a region is that far in
     """World units a frame's lander must be from every region border (clear labels, as a person
     labelling snapshots would choose; 0.3 units is 4.5 pixels of the 200 x 300 frame)."""
     routes: tuple[str, ...] = limits()
@@ -162,7 +166,7 @@ class EncodersParams(_Recorded):
     """Area-pooling factor the CNN applies to the 200 x 300 frame first."""
     epochs: int = limits(1, MAX_EPOCHS)
     batch_size: int = limits(1, MAX_BATCH)
-    learning_rate: float = limits(1e-12)
+    learning_rate: float = limits(1e-12, 1.0)
     margin: float = limits(-1.0, 1.0)
     """``CosineEmbeddingLoss`` margin: false pairs are pushed below this cosine."""
     patience: int = limits(1, MAX_EPOCHS)
@@ -519,18 +523,108 @@ def parse_params(document: Mapping[str, Any]) -> Params:
     return _name_sections(params)
 
 
-# hyperparameter -> (lowest, highest or None, whether the lowest itself is refused)
-HYPERPARAMETER_RANGES = {
-    "learning_rate": (0.0, None, True),
-    "gamma": (0.0, 1.0, True),
-    "tau": (0.0, 1.0, True),
-    "gae_lambda": (0.0, 1.0, False),
-    "batch_size": (1, MAX_BATCH, False),
-    "buffer_size": (1, MAX_BUFFER, False),
-    "n_steps": (1, MAX_STEPS, False),
-    "n_epochs": (1, MAX_EPOCHS, False),
-    "learning_starts": (0, MAX_STEPS, False),
+# --- Hyperparameters: each one the registry allows has a rule here (a test holds it) ---------------
+
+
+@dataclass(frozen=True)
+class Rule:
+    """The values a hyperparameter may take: a number in a range, a whole number, a flag or one of
+    some words, or null where ``nullable``. :meth:`refuses` returns what is wrong with a value."""
+
+    kind: str  # "number", "integer", "flag", "word", "mapping" or "null" (only null: set by code, not params)
+    low: float = 0.0
+    high: float | None = None
+    low_open: bool = False  # the lowest itself refused
+    words: tuple[str, ...] = ()  # besides a number or integer (ent_coef: "auto"), or a word's choices
+    pattern: str | None = None  # other words allowed, as a regular expression (ent_coef: "auto_0.1")
+    also: tuple[int, ...] = ()  # integers allowed outside the range (gradient_steps: -1)
+    nullable: bool = False
+
+    def allowed(self) -> str:
+        if self.kind == "null":
+            return "null (a class is set by code, not params)"
+        if self.kind == "flag":
+            text = "true or false"
+        elif self.kind == "mapping":
+            text = "a mapping of keyword arguments"
+        elif self.kind == "word":
+            text = f"one of {', '.join(self.words)}"
+        else:
+            number = (lambda x: f"{int(x)}") if self.kind == "integer" else (lambda x: f"{x:g}")
+            low = f"{'(' if self.low_open else '['}{number(self.low)}"
+            high = "inf)" if self.high is None else f"{number(self.high)}]"
+            text = f"{'an integer' if self.kind == 'integer' else 'a number'} in {low}, {high}"
+            text += "".join(f" or {value}" for value in (*self.also, *map(repr, self.words)))
+            text += f" or a word matching {self.pattern}" if self.pattern else ""
+        return f"{text} or null" if self.nullable else text
+
+    def refuses(self, value: Any) -> bool:
+        if value is None:
+            return not (self.nullable or self.kind == "null")
+        if self.kind == "null":
+            return True
+        if self.kind == "flag":
+            return not isinstance(value, bool)
+        if self.kind == "mapping":
+            return not (isinstance(value, Mapping) and all(isinstance(k, str) for k in value))
+        if isinstance(value, str):
+            return value not in self.words and not (self.pattern and re.fullmatch(self.pattern, value))
+        if isinstance(value, bool) or self.kind == "word":
+            return True
+        if self.kind == "integer" and not isinstance(value, int):
+            return True
+        if not isinstance(value, int | float) or not math.isfinite(value):
+            return True
+        if value in self.also:
+            return False
+        low_ok = value > self.low if self.low_open else value >= self.low
+        return not (low_ok and (self.high is None or value <= self.high))
+
+
+def _integer(low: int, high: int, also: tuple[int, ...] = ()) -> Rule:
+    return Rule("integer", low, high, also=also)
+
+
+_UNIT = Rule("number", 0.0, 1.0, low_open=True)  # (0, 1]
+_FLAG, _NO_CLASS, _KWARGS = Rule("flag"), Rule("null"), Rule("mapping", nullable=True)
+HYPERPARAMETER_RULES: dict[str, Rule] = {
+    "learning_rate": _UNIT,
+    "qf_learning_rate": Rule("number", 0.0, 1.0, low_open=True, nullable=True),
+    "gamma": _UNIT,
+    "tau": _UNIT,
+    "gae_lambda": Rule("number", 0.0, 1.0),
+    "batch_size": _integer(1, MAX_BATCH),
+    "buffer_size": _integer(1, MAX_BUFFER),
+    "n_steps": _integer(1, MAX_STEPS),  # PPO's rollout per env; off-policy, the n-step return
+    "n_epochs": _integer(1, MAX_EPOCHS),
+    "learning_starts": _integer(0, MAX_STEPS),
+    "train_freq": _integer(1, MAX_STEPS),  # env steps between updates (SB3's (n, "episode") form is code's)
+    "gradient_steps": _integer(1, MAX_BATCH, also=(-1,)),  # -1: as many as env steps collected
+    "target_update_interval": _integer(1, MAX_STEPS),
+    "policy_delay": _integer(1, 1000),
+    "sde_sample_freq": _integer(1, MAX_STEPS, also=(-1,)),  # -1: only at a rollout's start
+    "stats_window_size": _integer(1, 1_000_000),
+    "param_resets": _NO_CLASS,  # SBX's list of reset steps: not measured here
+    "ent_coef": Rule("number", 0.0, 100.0, words=("auto",), pattern=r"auto_[0-9.e-]+"),  # SAC's; PPO's below
+    "target_entropy": Rule("number", -1000.0, 1000.0, words=("auto",)),
+    "clip_range": _UNIT,
+    "clip_range_vf": Rule("number", 0.0, 1000.0, low_open=True, nullable=True),
+    "target_kl": Rule("number", 0.0, 1000.0, low_open=True, nullable=True),
+    "max_grad_norm": Rule("number", 0.0, 1e6, low_open=True),
+    "vf_coef": Rule("number", 0.0, 1000.0),
+    "use_sde": _FLAG,
+    "use_sde_at_warmup": _FLAG,
+    "normalize_advantage": _FLAG,
+    "optimize_memory_usage": _FLAG,
+    "device": Rule("word", words=("auto", "cpu", "cuda", "mps")),
+    "tensorboard_log": _NO_CLASS,  # the training curves go to dvclive (reports/training)
+    "replay_buffer_class": _NO_CLASS,
+    "rollout_buffer_class": _NO_CLASS,
+    "replay_buffer_kwargs": _KWARGS,
+    "rollout_buffer_kwargs": _KWARGS,
 }
+# Where one algorithm's class reads a name otherwise: PPO's entropy coefficient is a number only.
+ALGORITHM_RULES: dict[tuple[str, str], Rule] = {("ppo", "ent_coef"): Rule("number", 0.0, 100.0)}
 
 # The hyperparameters each algorithm's class takes, in each backend: the registry's (pipeline.config.algorithms).
 HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
@@ -540,7 +634,7 @@ HYPERPARAMETERS: dict[tuple[str, str], frozenset[str]] = {
 
 def _check_hyperparameters(hyperparameters: Any, key: str, name: str, backend: str) -> dict[str, Any]:
     """``hyperparameters`` (the value of params key ``key``) checked as keyword arguments of algorithm
-    ``name``'s class in ``backend``: known names, numbers in range."""
+    ``name``'s class in ``backend``: known names, each value of its :class:`Rule`'s type and range."""
     if not isinstance(hyperparameters, Mapping):
         raise ParamsError(f"{PARAMS_FILE}: '{key}' must be a mapping of keyword arguments")
     allowed = ALGORITHMS[name].hyperparameters[backend]
@@ -549,14 +643,10 @@ def _check_hyperparameters(hyperparameters: Any, key: str, name: str, backend: s
         raise ParamsError(
             f"{PARAMS_FILE}: '{key}' has unknown {unknown}; allowed for {backend} {name}: {', '.join(sorted(allowed))}"
         )
-    for hyperparameter, (low, high, low_open) in HYPERPARAMETER_RANGES.items():
-        value = hyperparameters.get(hyperparameter)
-        if value is None:
-            continue
-        number = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
-        if not number or value < low or (low_open and value == low) or (high is not None and value > high):
-            bounds = f"{'(' if low_open else '['}{low:g}, {'inf)' if high is None else f'{high:g}]'}"
-            raise ParamsError(f"{PARAMS_FILE}: '{key}.{hyperparameter}' must be a number in {bounds}, not {value!r}")
+    for hyperparameter, value in hyperparameters.items():
+        rule = ALGORITHM_RULES.get((name, hyperparameter), HYPERPARAMETER_RULES[hyperparameter])
+        if rule.refuses(value):
+            raise ParamsError(f"{PARAMS_FILE}: '{key}.{hyperparameter}' must be {rule.allowed()}, not {value!r}")
     return dict(hyperparameters)
 
 
@@ -602,8 +692,11 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
         for curriculum, value in own.items()
     }
     net_arch = section.get("net_arch")
-    if not isinstance(net_arch, list) or not all(isinstance(n, int) and n > 0 for n in net_arch):
-        raise ParamsError(f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, not {net_arch!r}")
+    if not isinstance(net_arch, list) or not all(not _integer(1, MAX_LAYER).refuses(n) for n in net_arch):
+        raise ParamsError(
+            f"{PARAMS_FILE}: '{name}.net_arch' must be a list of layer sizes, integers in [1, {MAX_LAYER}], "
+            f"not {net_arch!r}"
+        )
     sigma = section.values.get("action_noise_sigma")
     n_envs = section.integer("n_envs", 1, MAX_ENVS)
     workers = section.integer("workers", 1, n_envs) if "workers" in section.values else 1
@@ -612,7 +705,7 @@ def _algo_params(document: Mapping[str, Any], name: str, curricula: tuple[str, .
         n_envs=n_envs,
         net_arch=tuple(net_arch),
         hyperparameters=hyperparameters,
-        action_noise_sigma=None if sigma is None else section.number("action_noise_sigma"),
+        action_noise_sigma=None if sigma is None else section.number("action_noise_sigma", 0.0, MAX_ACTION_NOISE),
         backend=backend,
         workers=workers,
         per_curriculum=per_curriculum,

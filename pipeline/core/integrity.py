@@ -9,7 +9,8 @@ once its bytes are known to be the ones recorded for it:
   a checkpoint folder may be shared (``$GUIDED_LANDER_CHECKPOINTS``), and a plain digest there could be
   recomputed by anyone who can write the folder. The key is this user's, made on first use in
   ``$XDG_CONFIG_HOME/guided-lander/checkpoint.key`` (default ``~/.config``), readable by this user
-  only; a checkpoint made under another key is not resumed.
+  only; a checkpoint made under another key is not resumed. A key that cannot be read or made, is
+  under 32 bytes or readable by others is refused (:func:`checkpoint_key`), never taken for damage.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from pipeline.core.errors import PipelineError
 
 KEY_FILE = Path("guided-lander") / "checkpoint.key"
 CHUNK = 1 << 20
+KEY_BYTES = 32  # an HMAC-SHA256 key as long as its digest
+KEY_ADVICE = "remove it to have a new one made (checkpoints made under it are then trained again)"
 
 
 class IntegrityError(PipelineError):
@@ -53,30 +56,69 @@ def check_md5(file: Path, expected: str | None, made_by: str) -> None:
         )
 
 
-def _key() -> bytes:
-    config = Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config")
-    path = config / KEY_FILE
+class CheckpointKeyError(PipelineError):
+    """This user's checkpoint key cannot be read, made or trusted: nothing keyed can be checked, so
+    nothing is set aside or deleted (a checkpoint is never called damaged for the key's fault)."""
+
+
+def key_file() -> Path:
+    """Where this user's checkpoint key is: ``$XDG_CONFIG_HOME/guided-lander/checkpoint.key``."""
+    return Path(os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config") / KEY_FILE
+
+
+def _read_key(path: Path) -> bytes:
     try:
-        return bytes.fromhex(path.read_text().strip())
-    except (OSError, ValueError):
-        pass
-    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-    partial = path.with_name(f".{path.name}.{os.getpid()}")
-    fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as file:
-        file.write(secrets.token_hex(32) + "\n")
+        mode = path.stat().st_mode
+        text = path.read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError) as error:
+        reason = error.strerror if isinstance(error, OSError) else "not text"
+        raise CheckpointKeyError(f"the checkpoint key {path} cannot be read ({reason}): {KEY_ADVICE}") from None
+    if mode & 0o077:
+        raise CheckpointKeyError(
+            f"the checkpoint key {path} may be read by others (mode {mode & 0o777:o}): anyone who reads it can "
+            f"forge checkpoints; `chmod 600 {path}`"
+        )
     try:
-        os.link(partial, path)  # the first process to make the key wins; the others read it
-    except FileExistsError:
-        pass
-    finally:
-        partial.unlink()
-    return bytes.fromhex(path.read_text().strip())
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise CheckpointKeyError(f"the checkpoint key {path} is not hexadecimal: {KEY_ADVICE}") from None
+    if len(key) < KEY_BYTES:
+        raise CheckpointKeyError(
+            f"the checkpoint key {path} holds {len(key)} bytes, fewer than {KEY_BYTES}: {KEY_ADVICE}"
+        )
+    return key
+
+
+def checkpoint_key() -> bytes:
+    """This user's checkpoint key, made (32 random bytes, mode 0600) on first use. Raises
+    :class:`CheckpointKeyError`, naming the file, if it cannot be read or made, is shorter than 32
+    bytes, or is readable by others: a stage calls it before it looks at any checkpoint."""
+    path = key_file()
+    if path.exists() or path.is_symlink():
+        return _read_key(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        partial = path.with_name(f".{path.name}.{os.getpid()}")
+        fd = os.open(partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+        with os.fdopen(fd, "w") as file:
+            file.write(secrets.token_hex(KEY_BYTES) + "\n")
+        try:
+            os.link(partial, path)  # the first process to make the key wins; the others read it
+        except FileExistsError:
+            pass
+        finally:
+            partial.unlink()
+    except OSError as error:
+        raise CheckpointKeyError(
+            f"the checkpoint key {path} cannot be made ({error.strerror}); set XDG_CONFIG_HOME to a folder "
+            "this user can write"
+        ) from None
+    return _read_key(path)
 
 
 def keyed_digest(file: Path) -> str:
     """HMAC-SHA256 of ``file``'s bytes under this user's key."""
-    digest = hmac.new(_key(), digestmod=hashlib.sha256)
+    digest = hmac.new(checkpoint_key(), digestmod=hashlib.sha256)
     with open(file, "rb") as f:
         while chunk := f.read(CHUNK):
             digest.update(chunk)
@@ -89,7 +131,7 @@ RECORD_MAC = "record_mac"  # in a record: the keyed digest of the rest of it
 def _record_mac(record: dict) -> str:
     """The keyed digest of ``record`` without its own :data:`RECORD_MAC`."""
     rest = json.dumps({k: v for k, v in record.items() if k != RECORD_MAC}, sort_keys=True).encode()
-    return hmac.new(_key(), rest, hashlib.sha256).hexdigest()
+    return hmac.new(checkpoint_key(), rest, hashlib.sha256).hexdigest()
 
 
 def sealed(record: dict) -> dict:

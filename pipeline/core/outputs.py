@@ -1,9 +1,12 @@
 """Where each stage writes: one output folder per stage, named once here for all stages."""
 
+import errno
 import shutil
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from pipeline.core.errors import PipelineError
 
 RAW = Path("data/raw")  # stage collect
 FRAMES_INDEX = RAW / "frames.parquet"
@@ -37,27 +40,62 @@ def building_path(final: Path) -> Path:
     return final.with_name(f".{final.name}{BUILDING}")
 
 
+# The errors of a write the machine refuses: a full disk or quota, a read-only file system, no permission.
+WRITE_ERRORS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM})
+
+
+class WriteError(PipelineError):
+    """A stage could not write where it writes; its message names the path."""
+
+
+def write_error_message(error: OSError, where: Path | str | None = None) -> str:
+    """One line for a refused write: the path the error names, else ``where``, and why."""
+    path = error.filename or where or "its outputs"
+    return f"cannot write {path}: {error.strerror or error}"
+
+
+@contextmanager
+def writing(where: Path) -> Iterator[None]:
+    """Turn a write the machine refuses in the block (:data:`WRITE_ERRORS`) into one
+    :class:`WriteError` naming the path, or ``where`` when the error names none (a full disk
+    met by ``write()`` names no file)."""
+    try:
+        yield
+    except shutil.Error as errors:  # copytree's: (source, destination, why) of each file it failed to copy
+        _, destination, why = errors.args[0][0]
+        raise WriteError(f"cannot write {destination}: {why}") from None
+    except OSError as error:
+        if error.errno not in WRITE_ERRORS:
+            raise
+        raise WriteError(write_error_message(error, where)) from None
+
+
 @contextmanager
 def replacing(*finals: Path) -> Iterator[tuple[Path, ...]]:
     """Build each of the outputs ``finals`` (folders, or files with a suffix) anew where the block
     writes them, the temporary siblings it is given (:func:`building_path`, new and empty), and
     swap them in only when the block ends without an error. A stage that fails or is stopped half
     way leaves its previous outputs as they were (a temporary sibling left by a kill is removed by
-    the next run). Folders are created empty; files are not created."""
+    the next run). Folders are created empty; files are not created. A write the machine refuses
+    (a full disk, a read-only folder) is one :class:`WriteError` naming the path."""
     temporaries = tuple(building_path(final) for final in finals)
-    for final, temporary in zip(finals, temporaries, strict=True):
-        _remove(temporary)
-        if Path(final).suffix:  # a file
-            temporary.parent.mkdir(parents=True, exist_ok=True)
-        else:
-            temporary.mkdir(parents=True)
+    where = ", ".join(map(str, temporaries))
+    with writing(where):
+        for final, temporary in zip(finals, temporaries, strict=True):
+            _remove(temporary)
+            if Path(final).suffix:  # a file
+                temporary.parent.mkdir(parents=True, exist_ok=True)
+            else:
+                temporary.mkdir(parents=True)
     try:
-        yield temporaries
+        with writing(where):
+            yield temporaries
     except BaseException:
         for temporary in temporaries:
             _remove(temporary)
         raise
-    swap_in(finals, temporaries)
+    with writing(", ".join(map(str, finals))):
+        swap_in(finals, temporaries)
 
 
 def swap_in(finals, temporaries) -> None:

@@ -18,12 +18,12 @@ import sys
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
-def die_with_parent(parent_pid: int | None = None) -> None:
-    """Have this process killed (SIGKILL) as soon as its parent dies; exit now if the parent, pid
-    ``parent_pid`` when given, is gone already. Call it first thing in a child process."""
+def die_with_parent(parent_pid: int | None = None, signum: int = signal.SIGKILL) -> None:
+    """Have this process sent ``signum`` (by default killed) as soon as its parent dies; exit now if
+    the parent, pid ``parent_pid`` when given, is gone already. Call it first thing in a child process."""
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+        if libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0:
             raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
     if parent_pid is not None and os.getppid() != parent_pid:
         os._exit(1)  # the parent died before the request: nobody waits for this process

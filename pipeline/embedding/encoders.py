@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ WEIGHTS_FILE = "weights.pt"
 VOCABULARY_FILE = "vocabulary.json"
 CONFIG_FILE = "config.json"
 PAD, UNKNOWN = 0, 1  # reserved character indices
+MAX_WIDTH = 4096  # a saved config's largest layer size or embedding dimension
 
 
 @dataclass(frozen=True)
@@ -51,10 +53,29 @@ class EncoderConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> EncoderConfig:
+        """The config ``values`` (as saved), refused with ``ValueError`` naming the key unless each is
+        a known key of the right type and size: a config.json edited to ``image_hidden: 100000000``
+        must not become a 40 GB network."""
+        if not isinstance(values, dict):
+            raise ValueError("not a mapping of settings")
+        unknown = sorted(set(values) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown key(s) {unknown}")
         values = dict(values)
         for key in ("channels", "frame_shape"):
             if key in values:
+                if not isinstance(values[key], list | tuple):
+                    raise ValueError(f"'{key}' must be a list of integers, not {values[key]!r}")
                 values[key] = tuple(values[key])
+        for key, value in values.items():
+            sizes = value if key in ("channels", "frame_shape") else (value,)
+            high = FRAME_SHAPE[0] if key == "downsample" else MAX_WIDTH  # pooled past the height: no row left
+            if not sizes or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= high for n in sizes):
+                raise ValueError(
+                    f"'{key}' must be {'integers' if len(sizes) != 1 else 'an integer'} in [1, {high}], not {value!r}"
+                )
+        if values.get("frame_shape", FRAME_SHAPE) != FRAME_SHAPE:
+            raise ValueError(f"'frame_shape' must be {list(FRAME_SHAPE)}, the frames' shape")
         return cls(**values)
 
 
@@ -201,15 +222,38 @@ class BimodalEncoder(nn.Module):
             config = EncoderConfig.from_dict(json.loads(reading.read_text(encoding="utf-8")))
             reading = folder / VOCABULARY_FILE
             vocabulary = CharVocabulary(json.loads(reading.read_text(encoding="utf-8")))
-            model = cls(config, vocabulary)
             reading = folder / WEIGHTS_FILE
+            check_weights_file(reading)
+            model = cls(config, vocabulary)
             model.load_state_dict(torch.load(reading, weights_only=True))
         except Exception as error:  # truncated, edited or another version's: one line naming the file
             raise PipelineError(
-                f"{reading} is damaged ({type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}); "
+                f"{reading} is damaged ({_reason(error)}); "
                 "the encoders are made by the 'train_encoders' stage: run `dvc repro train_encoders`"
             ) from None
         return model.eval()
+
+
+def check_weights_file(file: Path) -> None:
+    """Raise ``ValueError`` unless every record of the weights ``file`` (a zip archive, as
+    ``torch.save`` writes it) has the CRC-32 it was written with: ``torch.load`` does not check them,
+    and flipped bytes in a tensor's record would load as other weights, silently."""
+    try:
+        with zipfile.ZipFile(file) as archive:
+            damaged = archive.testzip()
+    except zipfile.BadZipFile as error:
+        raise ValueError(f"not a weights archive: {error}") from None
+    if damaged is not None:
+        raise ValueError(f"its record {damaged} does not match its CRC-32")
+
+
+def _reason(error: Exception) -> str:
+    """The first line of ``error``'s message; never PyTorch's advice to load with ``weights_only=False``,
+    which would run whatever pickle the file holds."""
+    message = str(error).splitlines()[0] if str(error) else ""
+    if "weights_only" in message or "Weights only load failed" in message:
+        message = "it holds more than tensors"
+    return f"{type(error).__name__}: {message}"
 
 
 def checksum(folder: str | Path) -> str:

@@ -237,9 +237,9 @@ def table_2(model: BimodalEncoder) -> pd.DataFrame:
 def main() -> None:
     params = load_params()
     use_torch_threads()
+    model = BimodalEncoder.load(outputs.ENCODERS)  # checked whole (its weights' CRC-32s) before any work
     frames = read_table(outputs.FRAMES_INDEX, FRAMES_SCHEMA, made_by="collect").to_pandas()
     pairs = check_pairs(read_table(outputs.PAIRS_FILE, PAIRS_SCHEMA, made_by="pairs").to_pandas(), frames)
-    model = BimodalEncoder.load(outputs.ENCODERS)
     font_file("Latin")  # fail early, before the slow part, if the fonts are missing
     images = load_frames(frames, outputs.RAW)
     with outputs.replacing(outputs.EMBEDDINGS_REPORT) as (out,):

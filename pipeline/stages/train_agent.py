@@ -50,7 +50,15 @@ from tqdm import tqdm
 from pipeline.config.params import PARAMS_FILE, Params, ParamsError, load_params
 from pipeline.core import outputs
 from pipeline.core.errors import PipelineError
-from pipeline.core.integrity import RECORD_MAC, IntegrityError, check_keyed_digests, check_sealed, file_md5, sealed
+from pipeline.core.integrity import (
+    RECORD_MAC,
+    IntegrityError,
+    check_keyed_digests,
+    check_sealed,
+    checkpoint_key,
+    file_md5,
+    sealed,
+)
 from pipeline.core.machine import machine_description, use_torch_threads
 from pipeline.core.processes import die_with_parent
 from pipeline.embedding.guidance import SENSORS, Guidance
@@ -77,9 +85,22 @@ def checkpoint_folder(default: Path, curriculum: str, run: dict) -> Path:
     and a hash of ``run``) under ``$GUIDED_LANDER_CHECKPOINTS`` when that is set."""
     shared = os.environ.get(CHECKPOINTS_VARIABLE)
     if not shared:
-        return default
+        return refuse_link(default)
     digest = hashlib.sha256(json.dumps(run, sort_keys=True).encode()).hexdigest()[:12]
-    return Path(shared).expanduser() / f"{curriculum}-{digest}"
+    return refuse_link(Path(shared).expanduser().resolve() / f"{curriculum}-{digest}")
+
+
+def refuse_link(checkpoints: Path) -> Path:
+    """``checkpoints``, refused if it or the folder holding it is a symbolic link: the stage deletes
+    step folders and its whole checkpoint folder when done, and would do so wherever a link points
+    (a folder of checkpoints for many runs is ``$GUIDED_LANDER_CHECKPOINTS``, whose own path may be a link)."""
+    for path in (checkpoints.parent, checkpoints):
+        if path.is_symlink():
+            raise PipelineError(
+                f"{path} is a symbolic link (to {os.readlink(path)}): checkpoints are kept only in a folder of "
+                f"their own; remove the link, or set {CHECKPOINTS_VARIABLE} to the folder it points to"
+            )
+    return checkpoints
 
 
 def training_jobs(curricula: int) -> int:
@@ -122,37 +143,70 @@ def curriculum_generator(params: Params, curriculum: str):
     return None if generate is None else route_generator(generate, params.evaluate.holdout)
 
 
-def replay_buffer_bytes(params: Params, curriculum: str) -> int:
-    """The memory the replay buffer of ``curriculum``'s training takes when full (0 for on-policy
-    algorithms): SB3's buffer keeps, per transition, the observation and the next one (float32,
-    sensors and two embeddings), the action, the reward, and the done and time-out flags."""
+ACTIONS = 2  # the lander's throttles
+FLOAT = 4  # bytes: SB3's buffers and the networks are float32
+# Per algorithm: (network copies held, trained copies among them): SAC an actor and two critics,
+# plus the critics' targets; DDPG an actor and a critic, plus the targets of both; PPO an actor and a
+# value network. A trained copy also holds its gradient and Adam's two moments.
+NETWORKS = {"sac": (5, 3), "ddpg": (4, 2), "ppo": (2, 2)}
+
+
+def training_memory(params: Params, curriculum: str) -> dict[str, int]:
+    """A lower bound on the memory ``curriculum``'s training takes, in bytes, by the params key
+    that sets it: the replay buffer when full (``buffer_size``; SB3 keeps per transition the
+    observation and the next one, the action, the reward, and the done and time-out flags), PPO's
+    rollout buffer (``n_steps`` per env: the observation, the action and six numbers a step, held
+    twice while it is shuffled into batches), and the networks (``net_arch``: each copy's weights, a
+    trained copy's gradients and Adam moments, and a batch's activations through it)."""
     settings = params.algos[params.algo].for_curriculum(curriculum)
-    if params.algo == "ppo":
-        return 0
+    hyperparameters = settings.hyperparameters
     observation = SENSORS + 2 * params.encoders.embedding_dim
-    per_transition = 4 * (2 * observation + 2 + 3)
-    return int(settings.hyperparameters.get("buffer_size", 1_000_000)) * per_transition
+    key = f"{params.algo}.hyperparameters"
+    needed = {}
+    if params.algo == "ppo":
+        steps = int(hyperparameters.get("n_steps", 2048)) * settings.n_envs
+        needed[f"{key}.n_steps"] = 2 * steps * FLOAT * (observation + ACTIONS + 6)
+    else:
+        needed[f"{key}.buffer_size"] = (
+            int(hyperparameters.get("buffer_size", 1_000_000)) * FLOAT * (2 * observation + ACTIONS + 3)
+        )
+    widths = [observation + ACTIONS, *settings.net_arch, ACTIONS]
+    weights = sum((a + 1) * b for a, b in zip(widths, widths[1:], strict=False))
+    copies, trained = NETWORKS[params.algo]
+    batch = int(hyperparameters.get("batch_size", 256 if params.algo != "ppo" else 64))
+    activations = 2 * batch * sum(settings.net_arch)  # forward values and their gradients
+    needed[f"{params.algo}.net_arch"] = FLOAT * (weights * (copies + 3 * trained) + activations * trained)
+    return needed
 
 
 def check_settings(params: Params, curricula: list[str], jobs: int) -> None:
     """Refuse the settings that can be refused, for every curriculum, before any work and before
-    anything is deleted (what ``train`` builds from them), :func:`check_memory` first."""
+    anything is deleted (what ``train`` builds from them), :func:`check_memory` first; and a
+    checkpoint key that cannot be read or made, before any checkpoint is looked at."""
     check_memory(params, curricula, jobs)
+    checkpoint_key()
+    if not os.environ.get(CHECKPOINTS_VARIABLE):  # the folder under it is named only once training starts
+        for curriculum in curricula:
+            refuse_link(outputs.agent_dirs(curriculum)[2])
     training_inputs(params)
     for curriculum in curricula:
         curriculum_generator(params, curriculum)
 
 
 def check_memory(params: Params, curricula: list[str], jobs: int) -> None:
-    """Refuse replay buffers, of the ``jobs`` trainings that run at once, that the machine's free
-    memory cannot hold (before one is allocated: NumPy would fail part way, or the machine swap)."""
-    needed = sorted((replay_buffer_bytes(params, c) for c in curricula), reverse=True)[:jobs]
+    """Refuse buffers and networks, of the ``jobs`` trainings that run at once, that the machine's
+    free memory cannot hold (:func:`training_memory`; before any is allocated: NumPy would fail part
+    way, or the machine swap), naming the params key that asks for the most."""
+    per_training = sorted((training_memory(params, c) for c in curricula), key=lambda m: -sum(m.values()))[:jobs]
+    total = sum(sum(m.values()) for m in per_training)
     available = psutil.virtual_memory().available
-    if sum(needed) > available:
+    if total > available:
+        by_key = {key: sum(m[key] for m in per_training) for key in per_training[0]}
+        largest = max(by_key, key=by_key.get)
         raise ParamsError(
-            f"{PARAMS_FILE}: '{params.algo}.hyperparameters.buffer_size' needs {sum(needed) / 2**30:.1f} GiB for the "
-            f"replay buffers of {len(needed)} training(s) at once, more than the {available / 2**30:.1f} GiB free; "
-            f"lower it, or train one curriculum at a time ({JOBS_VARIABLE}=1)"
+            f"{PARAMS_FILE}: '{largest}' needs {by_key[largest] / 2**30:.1f} GiB, {total / 2**30:.1f} GiB in all for "
+            f"{len(per_training)} training(s) at once, more than the {available / 2**30:.1f} GiB free; lower it, or "
+            f"train one curriculum at a time ({JOBS_VARIABLE}=1)"
         )
 
 
@@ -161,6 +215,11 @@ def keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> Non
     its checkpoints, so that a stage stopped before its other curricula finish does not train this one
     again (:func:`restore_finished`): a killed ``dvc exp run`` loses its workspace, outputs included.
     Written under a temporary name and renamed when complete, like a checkpoint."""
+    with outputs.writing(checkpoints):
+        _keep_finished(checkpoints, run, folders)
+
+
+def _keep_finished(checkpoints: Path, run: dict, folders: dict[str, Path]) -> None:
     partial = checkpoints / f".{FINISHED}.partial"
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)

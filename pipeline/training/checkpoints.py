@@ -20,7 +20,8 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.config.algorithms import algorithm
-from pipeline.core.integrity import check_keyed_digests, keyed_digest
+from pipeline.core.integrity import CheckpointKeyError, check_keyed_digests, keyed_digest
+from pipeline.core.outputs import writing
 from pipeline.training.agents import quiet
 from pipeline.training.callbacks import next_multiple
 from pipeline.training.warmup import PilotWarmup, piloted
@@ -155,6 +156,10 @@ class Checkpoint(BaseCallback):
             self.save()
 
     def save(self) -> None:
+        with writing(self.folder):  # a full checkpoint disk: one line naming it
+            self._save()
+
+    def _save(self) -> None:
         name = f"step-{self.num_timesteps:012d}"
         partial = self.folder / f".{name}.partial"
         shutil.rmtree(partial, ignore_errors=True)
@@ -219,6 +224,8 @@ def resume(folder: Path, run: dict, name: str, backend: str, env, warmup: PilotW
             for index, episode in enumerate(state["episodes"]):
                 env.env_method("replay_episode", episode, indices=[index])
             set_pending_diagnostics(model, state.get("pending_diagnostics"))
+        except CheckpointKeyError:
+            raise  # the key's fault, not the checkpoint's: nothing is set aside
         except Exception as error:  # whatever is wrong with it, it must not block the stage
             damaged = candidate.with_name(f"damaged-{candidate.name}")
             shutil.rmtree(damaged, ignore_errors=True)

@@ -30,12 +30,13 @@ def _pilot(args: argparse.Namespace) -> int:
     from pipeline.lander.pilot import pilot_success_table
 
     if args.terrain:
-        import gymnasium as gym
+        from pipeline.results.blocks import terrain_block
 
-        from pipeline.lander.terrain import room_table
-
-        env = gym.make("GuidedLunarLander-v0")
-        print(room_table(env, range(args.seeds)))
+        print(
+            f"Over {args.seeds} maps (env seeds 0-{args.seeds - 1}). Free height: the region's top edge less the "
+            "terrain under it (a landed lander's center is 0.6 above the ground).\n"
+        )
+        print(terrain_block(args.seeds))
     elif args.lengths:
         print(route_length_table(routes=args.seeds, first_seed=args.first_seed))
     else:
@@ -368,24 +369,24 @@ def _write_json(file: str, document, indent: int) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from pipeline.config.params import load_params
-    from pipeline.results.compare import (
-        CompareError,
+    from pipeline.results.protocols import confirmation_targets
+    from pipeline.results.runs import CompareError, exp_show_document, select_runs
+    from pipeline.results.summaries import per_path_summary, summary_document, zero_shot_summary
+    from pipeline.results.tables import (
         averages_markdown,
         comparison_markdown,
-        confirmation_targets,
         encoders_markdown,
-        exp_show_document,
         per_path_markdown,
-        per_path_summary,
-        select_runs,
-        summary_document,
         summary_markdown,
         targets_markdown,
-        zero_shot_summary,
         zero_shot_table,
     )
 
     try:
+        if args.blocks:
+            return _blocks(args.write)
+        if args.write:
+            raise CompareError("--write writes the blocks: give it with --blocks")
         if args.zero_shot and not args.per_path:
             raise CompareError("--zero-shot reads the runs' reports/eval folders: give them with --per-path")
         if args.per_path:
@@ -426,6 +427,40 @@ def _compare(args: argparse.Namespace) -> int:
     except CompareError as error:
         return _error(error)
     return 0
+
+
+def _protocol(args: argparse.Namespace) -> int:
+    """``protocol``: the ``dvc exp run`` command of a confirmation seed or the paper protocol."""
+    import yaml
+
+    from pipeline.config.params import PARAMS_FILE, load_params
+    from pipeline.results.protocols import protocol_command
+    from pipeline.results.runs import CompareError
+
+    load_params()  # the defaults must be valid params first
+    with open(PARAMS_FILE, encoding="utf-8") as file:
+        defaults = yaml.safe_load(file)
+    try:
+        print(protocol_command(defaults, args.protocol, args.seed))
+    except CompareError as error:
+        return _error(error)
+    return 0
+
+
+def _blocks(write: bool) -> int:
+    """``compare --blocks``: the README's and docs' result tables against the records they are made from."""
+    from pipeline.results.blocks import stale_blocks
+
+    root = project_root(Path.cwd().resolve())
+    if root is None:
+        return _error("compare --blocks runs in the project's folder (where params.yaml and dvc.yaml are)")
+    stale = stale_blocks(root, write=write)
+    for block in stale:
+        print(f"{'written' if write else 'differs'}: {block}")
+    if not stale:
+        print("every block is what its records make")
+    missing = [block for block in stale if block.endswith("(no such block)")]
+    return 1 if (stale and not write) or missing else 0
 
 
 def _error(error: Exception | str) -> int:
@@ -580,6 +615,16 @@ def main(argv: list[str] | None = None) -> int:
     )
     ship_command.set_defaults(run=_ship)
 
+    protocol = commands.add_parser(
+        "protocol",
+        help="the `dvc exp run` command of a confirmation seed or of the paper protocol (docs/evaluation.md)",
+        description="Prints the command that runs one seed of a protocol on this params.yaml: 'confirmation' (its "
+        "seeds and holdout, which no default was chosen on) or 'paper' (the paper's protocol, seed 5).",
+    )
+    protocol.add_argument("protocol", choices=["confirmation", "paper"])
+    protocol.add_argument("--seed", type=int, help="confirmation: one of its seeds (5-9)")
+    protocol.set_defaults(run=_protocol)
+
     compare = commands.add_parser(
         "compare",
         help="SAC / PPO / DDPG tables from `dvc exp show --json`",
@@ -635,6 +680,13 @@ def main(argv: list[str] | None = None) -> int:
         help="each run's encoder measures (retrieval per language) and their mean over runs: runs that stop at "
         "the encoders (`dvc exp run embedding_report`) too",
     )
+    compare.add_argument(
+        "--blocks",
+        action="store_true",
+        help="the result tables of README.md and docs/ (each between <!-- name --> and <!-- /name -->) made "
+        "again from the committed records: says which differ (exit status 1); with --write, writes them",
+    )
+    compare.add_argument("--write", action="store_true", help="with --blocks: write the blocks that differ")
     compare.set_defaults(run=_compare)
 
     args = parser.parse_args(argv)

@@ -5,19 +5,10 @@ import pytest
 from conftest import ROOT
 
 from pipeline.cli import main
-from pipeline.results.compare import (
-    EMBEDDING_METRICS,
-    CompareError,
-    averages_markdown,
-    comparison_markdown,
-    evaluated_runs,
-    mean_interval,
-    per_path_summary,
-    runs_by_algo,
-    select_runs,
-    summary_document,
-    summary_markdown,
-)
+from pipeline.results.runs import EMBEDDING_METRICS, CompareError, evaluated_runs, runs_by_algo, select_runs
+from pipeline.results.statistics import mean_interval
+from pipeline.results.summaries import per_path_summary, summary_document
+from pipeline.results.tables import averages_markdown, comparison_markdown, summary_markdown
 
 
 def metrics(reward: float, success: float, paper: float) -> dict:
@@ -456,7 +447,7 @@ def paths_folder(root, label: str, faithful: list[float], paths: list[str] | Non
 def test_the_stratified_bootstrap_resamples_seeds_within_each_path():
     import numpy as np
 
-    from pipeline.results.compare import stratified_estimates
+    from pipeline.results.statistics import stratified_estimates
 
     scores = np.array([[1.0, 0.0, 0.5, 1.0], [0.8, 0.2, 0.5, 1.0], [0.6, 0.0, 0.5, 0.9]])
     estimate = stratified_estimates(scores, resamples=2000)
@@ -522,7 +513,7 @@ def test_compare_per_path_counts_the_machines_and_the_same_start_partings(tmp_pa
 def test_compare_per_path_puts_the_ablations_and_baselines_over_runs_and_paths(tmp_path, capsys):
     import pandas as pd
 
-    from pipeline.results.compare import PER_PATH_CHECKS
+    from pipeline.results.summaries import PER_PATH_CHECKS
 
     folders = []
     for label, zeroed in (("seed5", [0.0, 0.2]), ("seed6", [0.0, 0.4])):
@@ -565,7 +556,8 @@ def test_compare_per_path_lays_a_paper_suite_out_as_the_papers_table(tmp_path, c
 
 
 def test_the_targets_table_reads_each_target_against_the_mean_and_its_interval():
-    from pipeline.results.compare import Target, confirmation_targets, targets_markdown
+    from pipeline.results.protocols import Target, confirmation_targets
+    from pipeline.results.tables import targets_markdown
 
     targets = confirmation_targets({"telugu": ("te",), "multi": ("en", "te", "ta", "ml")})
     # The paper's SAC averages come from the suites' data, not typed in twice.
@@ -700,7 +692,7 @@ def test_zero_shot_takes_a_routes_twin_from_another_suite_before_the_training_pa
     import pandas as pd
 
     from pipeline.language.suites import seen_suite, suite
-    from pipeline.results.compare import zero_shot_summary
+    from pipeline.results.summaries import zero_shot_summary
 
     folder = tmp_path / "seed5" / "multi"
     folder.mkdir(parents=True)
@@ -724,7 +716,7 @@ def test_the_holdout_in_kannada_is_put_beside_the_holdout(tmp_path):
     from pipeline.config.params import HoldoutParams
     from pipeline.evaluation.plan import suite_entries
     from pipeline.language.suites import holdout_suite
-    from pipeline.results.compare import zero_shot_summary
+    from pipeline.results.summaries import zero_shot_summary
 
     holdout = HoldoutParams(paths=6, episodes=10, seed=2024)
     named = {"holdout": holdout_suite(["en", "te"], 6, 2024)}
@@ -746,7 +738,7 @@ def test_the_holdout_in_kannada_is_put_beside_the_holdout(tmp_path):
 def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_puts_runs_beside_it(tmp_path):
     import pandas as pd
 
-    from pipeline.results.compare import HEADLINE_CHECKS, headline_table, protocol_table
+    from pipeline.results.tables import HEADLINE_CHECKS, headline_table, protocol_table
 
     folders = {}
     for label, went in (("seed5", [1.0, 0.5, 0.0]), ("seed6", [1.0, 0.5, 1.0])):
@@ -782,7 +774,7 @@ def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_put
 def test_the_algorithms_table_puts_each_algorithms_seeds_beside_the_papers_reward_for_it(tmp_path):
     import pandas as pd
 
-    from pipeline.results.compare import algorithms_table
+    from pipeline.results.tables import algorithms_table
 
     summaries = {}
     for label, faithful in (("SAC, seeds 5-6", [1.0, 0.5]), ("PPO, seeds 5-6", [0.5, 0.0])):
@@ -858,3 +850,60 @@ def test_comparison_of_runs_whose_metrics_carry_no_paths_gives_the_averages_and_
     markdown = comparison_markdown(document)
     assert "| telugu | unseen_telugu |" in markdown and "150.0 / 130.0 (90%) | 183.2" in markdown
     assert "--per-path" in markdown and "| 1 |" not in markdown
+
+
+def test_compare_blocks_finds_a_table_typed_by_hand_and_writes_it_back(tmp_path, monkeypatch, capsys):
+    import pipeline.results.blocks as blocks
+
+    (tmp_path / "params.yaml").write_text("seed: 0\n")
+    (tmp_path / "dvc.yaml").write_text("stages: {}\n")
+    page = tmp_path / "page.md"
+    page.write_text("intro\n<!-- table -->\n| a | 2 |\n<!-- /table -->\nafter\n")
+    monkeypatch.setattr(blocks, "BLOCKS", (blocks.Block("page.md", "table", lambda records: "| a | 1 |"),))
+    monkeypatch.chdir(tmp_path)
+    assert main(["compare", "--blocks"]) == 1
+    assert capsys.readouterr().out.strip() == "differs: page.md: table"
+    assert main(["compare", "--blocks", "--write"]) == 0
+    assert page.read_text() == "intro\n<!-- table -->\n| a | 1 |\n<!-- /table -->\nafter\n"
+    assert main(["compare", "--blocks"]) == 0
+    page.write_text("no block here\n")
+    assert main(["compare", "--blocks", "--write"]) == 1  # a page that lost its block is not written
+    assert "page.md: table (no such block)" in capsys.readouterr().out
+
+
+def test_compare_write_without_blocks_is_a_usage_error(capsys):
+    assert main(["compare", "--write"]) == 2
+    assert "--write writes the blocks: give it with --blocks" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("protocol, seed", [("confirmation", 7), ("paper", None)])
+def test_the_protocol_command_runs_exactly_the_protocols_params(protocol, seed, default_params_document, capsys):
+    """Its -S overrides, applied to params.yaml as `dvc exp run` applies them, give the protocol's params."""
+    import shlex
+
+    import yaml
+
+    from pipeline.results.protocols import confirmation_params, paper_protocol_params
+
+    assert main(["protocol", protocol, *(["--seed", str(seed)] if seed else [])]) == 0
+    words = shlex.split(capsys.readouterr().out)
+    assert words[:3] == ["dvc", "exp", "run"] and words[-2] == "-n"
+    applied = json.loads(json.dumps(default_params_document))
+    for flag, override in zip(words[3:-2:2], words[4:-2:2], strict=True):
+        assert flag == "-S"
+        key, value = override.split("=", 1)
+        *sections, last = key.split(".")
+        node = applied
+        for section in sections:
+            node = node[section]
+        node[last] = yaml.safe_load(value)
+    expected = (
+        confirmation_params(default_params_document, seed) if seed else paper_protocol_params(default_params_document)
+    )
+    assert applied == expected
+
+
+def test_the_protocol_command_refuses_a_seed_outside_the_protocol(capsys):
+    assert main(["protocol", "confirmation", "--seed", "0"]) == 2
+    assert "seed 0 is not a confirmation seed; those are 5, 6, 7, 8, 9" in capsys.readouterr().err
+    assert main(["protocol", "confirmation"]) == 2

@@ -31,7 +31,7 @@ from pipeline.evaluation.policies import (
     trained_targets,
 )
 from pipeline.grid.regions import REGIONS
-from pipeline.grid.routes import is_demanding, is_valid_route
+from pipeline.grid.routes import is_demanding, route_problem
 from pipeline.lander.episodes import EpisodeResult, EpisodeRun, run_episodes
 from pipeline.lander.monitor import monitored_env
 from pipeline.lander.reward import leg_box
@@ -353,7 +353,7 @@ def test_the_holdout_suite_is_new_valid_demanding_and_its_own():
     multi = holdout_suite(["en", "te", "ta", "ml"], 50, seed=2024)
     routes = [entry.path.regions for entry in multi]
     assert len(set(routes)) == 50 and not set(routes) & paper
-    assert all(is_valid_route(r) and 3 <= len(r) <= 8 for r in routes)
+    assert all(route_problem(r) is None and 3 <= len(r) <= 8 for r in routes)
     assert sum(map(is_demanding, routes)) >= 25
     assert len({lang for entry in multi for lang in entry.path.languages}) == 4  # mixed languages
     telugu = holdout_suite(["te"], 50, seed=2024)

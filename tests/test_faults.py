@@ -413,6 +413,11 @@ def test_a_full_checkpoint_disk_is_one_error_naming_the_folder(tmp_path, monkeyp
             lambda d: d["sac"]["steps"].update(telugu=10**15),
             rf"'sac.steps.telugu' must be an integer in \[1, {MAX_STEPS}\]",
         ),
+        (lambda d: d["sac"].update(net_arch=[True]), r"'sac.net_arch' must be a list of layer sizes"),
+        (lambda d: d["collect"].update(noise=50.0), r"'collect.noise' must be a number in \[0.0, 2.0\]"),
+        (lambda d: d["collect"].update(boundary_margin=3.0), r"'collect.boundary_margin' must be a number in"),
+        (lambda d: d["encoders"].update(learning_rate=5.0), r"'encoders.learning_rate' must be a number in"),
+        (lambda d: d["ddpg"].update(action_noise_sigma=9.0), r"'ddpg.action_noise_sigma' must be a number in"),
     ],
 )
 def test_absurd_params_are_refused_naming_the_key(change, message, default_params_document):
@@ -454,23 +459,6 @@ def test_every_hyperparameter_the_registry_allows_has_a_rule_and_the_defaults_pa
     for value in ("auto", "auto_0.1", 0.05):
         assert not HYPERPARAMETER_RULES["ent_coef"].refuses(value)
     assert not HYPERPARAMETER_RULES["gradient_steps"].refuses(-1)
-
-
-@pytest.mark.parametrize(
-    ("change", "message"),
-    [
-        (lambda d: d["sac"].update(net_arch=[True]), r"'sac.net_arch' must be a list of layer sizes"),
-        (lambda d: d["collect"].update(noise=50.0), r"'collect.noise' must be a number in \[0.0, 2.0\]"),
-        (lambda d: d["collect"].update(boundary_margin=3.0), r"'collect.boundary_margin' must be a number in"),
-        (lambda d: d["encoders"].update(learning_rate=5.0), r"'encoders.learning_rate' must be a number in"),
-        (lambda d: d["ddpg"].update(action_noise_sigma=9.0), r"'ddpg.action_noise_sigma' must be a number in"),
-    ],
-)
-def test_absurd_settings_elsewhere_are_refused_naming_the_key(change, message, default_params_document):
-    document = json.loads(json.dumps(default_params_document))
-    change(document)
-    with pytest.raises(ParamsError, match=message):
-        parse_params(document)
 
 
 @pytest.mark.parametrize(

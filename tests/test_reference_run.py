@@ -1,47 +1,56 @@
-"""The committed reference run: its metrics files have the schema the stages write, and the README
-quotes them and the seed summary exactly (values are not checked: they are what the runs gave)."""
+"""The committed runs: their metrics files have the schema the stages write, each run is the params
+its page says, and every result table of the README and docs/ is what ``compare --blocks`` makes
+from them (values are not checked: they are what the runs gave)."""
 
 import itertools
 import json
 import re
-from collections.abc import Iterable
 
 import numpy as np
 import pytest
 import yaml
 from conftest import ROOT, shown_numbers
 
+from pipeline.cli import main as cli
 from pipeline.config.params import ALGOS, load_params
 from pipeline.evaluation.evaluate import HOLDOUT_PARTS, SUMMARY_KEYS
 from pipeline.evaluation.policies import ABLATIONS
 from pipeline.language.suites import HOLDOUT, SEEN
-from pipeline.results.compare import (
+from pipeline.results.blocks import (
+    ALGORITHMS_CONFIRMATION_FILE,
+    ALGORITHMS_FILE,
+    CONFIRMATION_FILE,
+    CONFIRMATION_FOLDERS,
+    CONFIRMATION_PAGE,
+    EXPERIMENTS_FILE,
+    KANNADA_BY_LANGUAGE_FILE,
+    KANNADA_ENCODERS_FILE,
+    KANNADA_FILE,
+    KANNADA_FOLDERS,
+    PAPER_PROTOCOL_FILE,
+    PAPER_PROTOCOL_FOLDER,
+    REFERENCE_PAGE,
+    SEEDS_FILE,
+    SUMMARY_FILE,
+    Records,
+)
+from pipeline.results.protocols import (
     CONFIRMATION_SEEDS,
+    confirmation_params,
+    paper_protocol_params,
+)
+from pipeline.results.runs import (
     EMBEDDING_METRICS,
     CompareError,
-    _name_and_params,
-    _runs,
-    algorithms_table,
-    averages_markdown,
-    checks_table,
-    comparison_markdown,
-    confirmation_params,
-    confirmation_targets,
-    encoders_markdown,
     evaluated_runs,
-    headline_table,
-    paper_protocol_params,
-    paper_tables,
-    per_path_summary,
-    per_path_table,
-    protocol_table,
+    experiment_runs,
+    name_and_params,
     runs_by_algo,
-    summary_document,
-    summary_markdown,
-    targets_markdown,
     trained_with,
-    zero_shot_summary,
-    zero_shot_table,
+)
+from pipeline.results.summaries import summary_document
+from pipeline.results.tables import (
+    comparison_markdown,
 )
 
 PARAMS = load_params(ROOT / "params.yaml")
@@ -58,13 +67,6 @@ def as_exp_show_records(metrics: dict) -> dict:
         suite: {k: v for k, v in entry.items() if v is not None and not isinstance(v, list)}
         for suite, entry in metrics.items()
     }
-
-
-def readme_block(marker: str, page: str = "README.md") -> str:
-    """The block between ``<!-- marker -->`` and ``<!-- /marker -->`` of a page of the repository."""
-    match = re.search(rf"<!-- {marker} -->\n(.*?)<!-- /{marker} -->", (ROOT / page).read_text(encoding="utf-8"), re.S)
-    assert match, f"{page} has no <!-- {marker} --> block"
-    return match.group(1).strip()
 
 
 @pytest.mark.parametrize("curriculum", list(PARAMS.curricula))
@@ -106,49 +108,12 @@ def test_encoder_and_embedding_metrics_have_their_schema():
     assert "best_validation_loss" in read("reports/encoders/metrics.json")
 
 
-def reference_run_rows() -> list[str]:
-    """The reference run's seed-0 table (docs/experiments/reference-run.md), made from the committed metrics files."""
-    rows = []
-    for curriculum in PARAMS.curricula:
-        metrics = read(f"reports/eval/{curriculum}/metrics.json")
-        ablated = {a: read(f"reports/eval/{curriculum}/ablations/{a}.json") for a in ABLATIONS}
-        pilot = read(f"reports/eval/{curriculum}/pilot.json")
-        tour = read(f"reports/eval/{curriculum}/tour.json")
-        same_start = read(f"reports/eval/{curriculum}/same_start.json")
-        for name, m in metrics.items():
-            parted = same_start[name]["first_target_differs_parted_rate"]
-            paper = "–" if m["paper_published"] is None else f"{m['paper_published']:g}"
-            cells = [
-                curriculum,
-                name,
-                *(
-                    f"{m[f'{r}_rate']:.0%} [{m[f'{r}_ci95'][0]:.0%}, {m[f'{r}_ci95'][1]:.0%}]"
-                    for r in ("success", "faithful")
-                ),
-                f"{m['reward']:.1f}",
-                f"{m['reward_strict']:.1f}",
-                paper,
-                *(f"{ablated[a][name]['success_rate']:.0%}" for a in ABLATIONS),
-                f"{ablated['text_swapped'][name]['went_to_shown_rate']:.0%}",
-                f"{pilot[name]['success_rate']:.0%}",
-                f"{tour[name]['success_rate']:.0%}",
-                f"{tour[name]['faithful_rate']:.0%}",
-                "–" if parted is None else f"{parted:.0%}",
-                str(m["episodes"]),
-            ]
-            rows.append("| " + " | ".join(cells) + " |")
-    return rows
-
-
-def test_the_readme_quotes_the_committed_metrics():
-    table = readme_block("reference-run", "docs/experiments/reference-run.md").splitlines()
-    assert table[2:] == reference_run_rows()
-
-
-SEEDS_FILE = "reports/seeds.json"  # `dvc exp show --json` of the reference run and its other seeds
-SUMMARY_FILE = "reports/summary.json"
-# `dvc exp show --json` of the other algorithms' runs: today's defaults but `algo` (and the seed).
-ALGORITHMS_FILE = "reports/algorithms.json"
+def test_every_result_table_of_the_readme_and_docs_is_what_compare_blocks_makes(monkeypatch, capsys):
+    """Each block of pipeline.results.blocks.BLOCKS, made again from the committed records by the
+    command a user runs, is the one its page holds."""
+    monkeypatch.chdir(ROOT)
+    assert cli(["compare", "--blocks"]) == 0, capsys.readouterr().out
+    assert capsys.readouterr().out.strip() == "every block is what its records make"
 
 
 # Keys params.yaml gained after the committed seeds ran, with the value that trains as before they existed.
@@ -193,13 +158,9 @@ def test_the_other_algorithms_runs_are_the_default_params_with_only_the_algo_and
     assert not missing or f"not yet run on this code: {', '.join(missing)}".lower() in readme.lower(), missing
 
 
-REFERENCE_PAGE = "docs/experiments/reference-run.md"  # seed 0 and the development seeds
-
-
-def test_the_summary_is_made_from_the_committed_seeds_and_the_reference_page_quotes_it():
+def test_the_summary_is_made_from_the_committed_seeds():
     summary = read(SUMMARY_FILE)
     assert summary == summary_document(read(SEEDS_FILE) + read(ALGORITHMS_FILE))
-    assert readme_block("summary", REFERENCE_PAGE) == summary_markdown(summary).strip()
     seeds = summary["encoders"]["seeds"]
     assert seeds == list(range(len(seeds))), "the seeds are 0, 1, ... with none left out"
     for curriculum in PARAMS.curricula:
@@ -213,9 +174,6 @@ def test_the_summary_is_made_from_the_committed_seeds_and_the_reference_page_quo
     so_far = f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))} so far)"
     assert len(seeds) >= 5 or heading.endswith(so_far), heading
     assert "development seeds" in heading, heading
-
-
-CONFIRMATION_FILE = "reports/confirmation.json"  # `dvc exp show --json` of the confirmation run's seeds
 
 
 def test_the_confirmation_seeds_are_the_committed_defaults_on_fresh_seeds(default_params_document):
@@ -233,14 +191,9 @@ def test_the_confirmation_seeds_are_the_committed_defaults_on_fresh_seeds(defaul
         assert trained_with(params) == expected, f"{name} is not the committed defaults on its confirmation seed"
 
 
-CONFIRMATION_FOLDERS = "reports/confirmation"  # each confirmation seed's reports/eval, as seed<N>/eval
-CONFIRMATION_PAGE = "docs/experiments/confirmation-run.md"
-
-
 def confirmation_folders() -> dict[str, object]:
     """Label (the folder, as a user passes it to ``compare --per-path``) -> each seed's eval folder."""
-    folders = sorted((ROOT / CONFIRMATION_FOLDERS).glob("seed*/eval"), key=lambda f: int(f.parent.name[4:]))
-    return {folder.relative_to(ROOT).as_posix(): folder for folder in folders}
+    return Records(ROOT).seed_folders(CONFIRMATION_FOLDERS)
 
 
 def test_each_confirmation_seed_has_its_evaluation_folder_and_it_is_the_runs():
@@ -255,15 +208,6 @@ def test_each_confirmation_seed_has_its_evaluation_folder_and_it_is_the_runs():
             assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
 
 
-def test_the_confirmation_page_quotes_the_committed_seeds():
-    summary = per_path_summary(confirmation_folders())
-    expected = per_path_table(summary) + "\n\n" + targets_markdown(summary, confirmation_targets(PARAMS.curricula))
-    assert readme_block("confirmation", CONFIRMATION_PAGE) == expected.strip()
-    assert readme_block("confirmation-checks", CONFIRMATION_PAGE) == checks_table(summary)
-    assert readme_block("confirmation-paper", CONFIRMATION_PAGE) == paper_tables(summary)
-    assert readme_block("confirmation-encoders", CONFIRMATION_PAGE) == encoders_markdown(read(CONFIRMATION_FILE))
-
-
 def test_the_readme_headline_is_the_confirmation_run_once_all_its_seeds_are_in():
     """The protocol: the README's headline is the confirmation run's table, and only once it has every seed."""
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
@@ -271,9 +215,6 @@ def test_the_readme_headline_is_the_confirmation_run_once_all_its_seeds_are_in()
         assert "<!-- headline -->" not in readme, "the headline waits for every confirmation seed"
         assert CONFIRMATION_PAGE.removeprefix("docs/") in readme or CONFIRMATION_PAGE in readme
         return
-    summary = per_path_summary(confirmation_folders())
-    expected = headline_table(summary) + "\n\n" + targets_markdown(summary, confirmation_targets(PARAMS.curricula))
-    assert readme_block("headline") == expected
     heading = re.findall(r"^### (.*)$", readme[: readme.index("<!-- headline -->")], re.M)[-1]
     assert heading.startswith("Headline") and "seeds 5-9" in heading, heading
 
@@ -285,9 +226,6 @@ def test_a_confirmation_seed_is_one_of_the_protocols(default_params_document):
     assert default_params_document["evaluate"]["holdout"]["seed"] == 2024  # the development holdout, untouched
     assert params["seed"] == 5 and params["evaluate"]["holdout"]["seed"] == 33429
     assert params["evaluate"]["holdout"]["paths"] == PARAMS.evaluate.holdout.paths  # the rest as committed
-
-
-PAPER_PROTOCOL_FILE = "reports/paper_protocol.json"  # `dvc exp show --json` of the paper-protocol run
 
 
 def test_the_paper_protocol_starts_every_paper_curriculum_at_top_center(default_params_document):
@@ -311,87 +249,30 @@ def test_the_paper_protocol_run_is_its_params(default_params_document):
     assert trained_with(params) == expected, f"{name} is not the paper protocol on the committed defaults"
 
 
-PAPER_PROTOCOL_FOLDER = "reports/paper_protocol/seed5/eval"  # the run's reports/eval
-PAPER_PROTOCOL_PAGE = "docs/experiments/paper-protocol.md"
-
-
-def paper_protocol_markdown() -> str:
-    """The paper protocol's rows beside the confirmation run's: the block the README and its page quote."""
-    paper_curricula = [name for name in PARAMS.curricula if name not in PARAMS.generated]
-    beside = {
-        "default, seed 5": ROOT / CONFIRMATION_FOLDERS / "seed5" / "eval",
-        "paper protocol, seed 5": ROOT / PAPER_PROTOCOL_FOLDER,
-    }
-    summary = per_path_summary(confirmation_folders())
-    return protocol_table(summary, "default, seeds 5-9", beside, paper_curricula)
-
-
 def test_the_paper_protocol_folder_is_the_runs_and_stands_beside_the_headline():
     (name, evaluations, _), *_ = evaluated_runs(read(PAPER_PROTOCOL_FILE))
     for curriculum, metrics in evaluations.items():
         recorded = json.loads((ROOT / PAPER_PROTOCOL_FOLDER / curriculum / "metrics.json").read_text(encoding="utf-8"))
         assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
-    expected = paper_protocol_markdown()
-    assert readme_block("paper-protocol", PAPER_PROTOCOL_PAGE) == expected
-    # The README quotes the one-seed rows of the new paths (unseen, and the holdout away from the corners).
-    quoted = [
-        line
-        for line in expected.splitlines()
-        if not line.startswith("| ")
-        or line.split(" | ")[0] == "| curriculum"
-        or (line.split(" | ")[1] in ("unseen_telugu", "unseen_multi", "holdout_rest") and "seeds 5-9" not in line)
-    ]
-    assert readme_block("paper-protocol") == "\n".join(quoted)
-
-
-# `dvc exp show --json` of PPO and DDPG on the confirmation seeds: each seed's confirmation params
-# with the algorithm changed, its paper curricula evaluated (`evaluate@telugu evaluate@multi`).
-ALGORITHMS_CONFIRMATION_FILE = "reports/trials/algorithms_confirmation.json"
-ALGORITHMS_CONFIRMATION_FOLDERS = "reports/trials/algorithms_confirmation"  # <algo>/seed<N>/eval: each run's
-ALGORITHMS_CONFIRMATION_PAGE = "docs/experiments/algorithms-confirmation.md"
 
 
 def algorithms_confirmation_folders() -> dict[tuple[str, int], object]:
     """(algorithm, seed) -> that run's reports/eval folder."""
-    folders = (ROOT / ALGORITHMS_CONFIRMATION_FOLDERS).glob("*/seed*/eval")
-    return {(folder.parent.parent.name, int(folder.parent.name[4:])): folder for folder in folders}
+    by_algo = Records(ROOT).algorithms_confirmation()
+    return {(algo, seed): folder for algo, runs in by_algo.items() for seed, folder in runs.items()}
 
 
 def test_the_other_algorithms_fly_the_confirmation_runs_frames_and_pairs_on_any_machine():
     """The same seed makes the same frames and pairs byte for byte, on the Intel Xeon of the
     confirmation run and on another CPU (the encoders' floating point may differ with the CPU)."""
-    confirmation = {_name_and_params(run)[1]["seed"]: run["data"]["outs"] for run in _runs(read(CONFIRMATION_FILE))}
-    for run in _runs(read(ALGORITHMS_CONFIRMATION_FILE)):
-        name, params = _name_and_params(run)
+    confirmation = {
+        name_and_params(run)[1]["seed"]: run["data"]["outs"] for run in experiment_runs(read(CONFIRMATION_FILE))
+    }
+    for run in experiment_runs(read(ALGORITHMS_CONFIRMATION_FILE)):
+        name, params = name_and_params(run)
         for data in ("data/raw", "data/pairs"):
             made, confirmed = run["data"]["outs"][data]["hash"], confirmation[params["seed"]][data]["hash"]
             assert made == confirmed, f"{name}'s {data} is not the confirmation run's seed {params['seed']}'s"
-
-
-def seeds_label(seeds: Iterable[int]) -> str:
-    """``seeds 5-9`` for a run of three or more consecutive seeds, else ``seeds 5, 6`` or ``seed 5``."""
-    seeds = sorted(seeds)
-    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
-        return f"seeds {seeds[0]}-{seeds[-1]}"
-    return f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}"
-
-
-def algorithms_confirmation_markdown() -> str:
-    """The other algorithms beside SAC: the confirmation run over its five seeds, and each other
-    algorithm over its seeds (the same frames, pairs and paths)."""
-    paper_curricula = {name: languages for name, languages in PARAMS.curricula.items() if name not in PARAMS.generated}
-    by_algo: dict[str, dict[int, object]] = {}
-    for (algo, seed), folder in algorithms_confirmation_folders().items():
-        by_algo.setdefault(algo, {})[seed] = folder
-    sac_seeds = [int(label.split("/")[-2][4:]) for label in confirmation_folders()]
-    everyone = f"SAC, {seeds_label(sac_seeds)}"
-    summaries = {everyone: per_path_summary(confirmation_folders())}
-    algos = {everyone: "sac"}
-    for algo, runs in sorted(by_algo.items(), key=lambda a: ALGOS.index(a[0])):
-        label = f"{algo.upper()}, {seeds_label(runs)}"
-        summaries[label] = per_path_summary({f"seed{seed}": runs[seed] for seed in sorted(runs)})
-        algos[label] = algo
-    return algorithms_table(summaries, algos, paper_curricula)
 
 
 def test_the_other_algorithms_confirmation_runs_are_the_confirmation_params_with_only_the_algo_changed(
@@ -409,20 +290,11 @@ def test_the_other_algorithms_confirmation_runs_are_the_confirmation_params_with
             file = folders[(params["algo"], params["seed"])] / curriculum / "metrics.json"
             recorded = json.loads(file.read_text(encoding="utf-8"))
             assert as_exp_show_records(recorded) == metrics, f"{name}: {curriculum}'s metrics.json is not the run's"
-    assert readme_block("algorithms-confirmation", ALGORITHMS_CONFIRMATION_PAGE) == algorithms_confirmation_markdown()
-    for algo in {algo for algo, _ in folders}:  # each algorithm's paper suites path by path, over its seeds
-        runs = {f"seed{seed}": folder for (a, seed), folder in sorted(folders.items()) if a == algo}
-        expected = paper_tables(per_path_summary(runs))
-        assert readme_block(f"algorithms-confirmation-paper-{algo}", ALGORITHMS_CONFIRMATION_PAGE) == expected
 
 
-EXPERIMENTS_FILE = "reports/experiments.json"  # `dvc exp show --json` of the earlier PPO and DDPG experiments
-
-
-def test_the_readme_and_the_comparison_page_quote_the_committed_experiments():
+def test_the_comparison_page_quotes_the_committed_experiments():
     experiments = read(EXPERIMENTS_FILE)
     assert set(runs_by_algo(experiments)) == set(ALGOS)
-    assert readme_block("experiments", "docs/experiments/ppo-ddpg-earlier.md") == averages_markdown(experiments).strip()
     page = (ROOT / "reports/comparison.md").read_text(encoding="utf-8")
     assert comparison_markdown(experiments).strip() in page
 
@@ -472,12 +344,8 @@ def test_the_shipped_agents_act_as_the_trained_ones():
         assert np.abs(first - second).max() > 1000 * FINGERPRINT_ATOL
 
 
-def test_the_kannada_encoders_page_quotes_its_records():
-    page = "docs/experiments/kannada-encoders.md"
-    record = read("reports/trials/kannada_encoders.json")
-    assert readme_block("kannada-encoders", page) == encoders_markdown(record)
-    by_language = read("reports/trials/kannada_encoders_by_language.json")
-    assert readme_block("kannada-encoders-by-language", page) == encoders_markdown(by_language)
+def test_the_kannada_encoders_records_are_the_switch_alone_on_confirmation_seeds():
+    record, by_language = read(KANNADA_ENCODERS_FILE), read(KANNADA_BY_LANGUAGE_FILE)
     assert all(
         "kn" in run["data"]["metrics"][EMBEDDING_METRICS]["data"]["pair_accuracy_by_language"] for run in by_language
     )
@@ -486,9 +354,6 @@ def test_the_kannada_encoders_page_quotes_its_records():
         assert params["pairs"]["languages"] == [*PARAMS.pairs.languages, "kn"] and params["seed"] in CONFIRMATION_SEEDS
 
 
-KANNADA_FILE = "reports/trials/kannada_zero_shot.json"  # `dvc exp show --json` of the Kannada zero-shot runs
-KANNADA_FOLDERS = "reports/trials/kannada_zero_shot/seed{seed}/eval"  # each run's multi agent's reports/eval
-KANNADA_PAGE = "docs/experiments/kannada-zero-shot.md"
 KANNADA_SUITES = ["unseen_kannada", "mixed_kannada", "holdout_kannada"]
 
 
@@ -521,7 +386,7 @@ def kannada_runs() -> dict[int, tuple[str, dict, dict]]:
     return runs
 
 
-def test_the_kannada_runs_never_train_their_agent_on_kannada_and_the_page_quotes_them(default_params_document):
+def test_the_kannada_runs_never_train_their_agent_on_kannada(default_params_document):
     runs = kannada_runs()
     assert 5 in runs and set(runs) <= set(CONFIRMATION_SEEDS)  # the confirmation seeds: none chose a default
     folders = {}
@@ -541,11 +406,9 @@ def test_the_kannada_runs_never_train_their_agent_on_kannada_and_the_page_quotes
         }
         assert trained_with(params) == trained_with(expected), f"{name} is not the documented Kannada run"
         assert "kn" not in params["curricula"]["multi"]["languages"]  # zero-shot: never a Kannada phrase in training
-        folder = KANNADA_FOLDERS.format(seed=seed)
+        folder = f"{KANNADA_FOLDERS}/seed{seed}/eval"
         recorded = json.loads((ROOT / folder / "multi" / "metrics.json").read_text(encoding="utf-8"))
         assert as_exp_show_records(recorded) == evaluations["multi"], f"{name}: the multi metrics are not the run's"
         assert set(KANNADA_SUITES) <= set(recorded)
         folders[folder] = ROOT / folder
-    summary = zero_shot_summary(folders, "kn")
-    assert readme_block("kannada-zero-shot", KANNADA_PAGE) == zero_shot_table(summary)
-    assert readme_block("kannada-zero-shot-encoders", KANNADA_PAGE) == encoders_markdown(read(KANNADA_FILE))
+    assert folders == Records(ROOT).seed_folders(KANNADA_FOLDERS)  # the folders its block is made from

@@ -7,10 +7,10 @@ from pipeline.grid.routes import (
     draw_routes,
     flies_upward,
     is_demanding,
-    is_valid_route,
     neighbours,
     random_route,
     revisits,
+    route_problem,
 )
 
 
@@ -23,16 +23,18 @@ def test_random_routes_are_valid_and_keep_to_the_given_regions():
     rng = np.random.default_rng(0)
     allowed = [r for r in REGIONS if r != "bottom left"]
     routes = [random_route(rng, regions=allowed) for _ in range(500)]
-    assert all(is_valid_route(r) for r in routes)
+    assert all(route_problem(r) is None for r in routes)
     assert not any("bottom left" in r for r in routes)
     assert {len(r) for r in routes} == set(range(4, 9)) | {3}
     assert not any("bottom center" in r[:-1] for r in routes)  # the pad only at the end
 
 
 def test_route_classes():
-    assert is_valid_route(("top center", "middle left", "bottom center"))
-    assert not is_valid_route(("top center", "bottom center"))  # too short
-    assert not is_valid_route(("top center", "top left", "top right", "middle center", "bottom center"))  # a jump
+    assert route_problem(("top center", "middle left", "bottom center")) is None
+    assert route_problem(("top center", "bottom center")) is not None  # too short
+    assert (
+        route_problem(("top center", "top left", "top right", "middle center", "bottom center")) is not None
+    )  # a jump
     assert flies_upward(("top center", "middle left", "top left", "middle center", "bottom center"))
     assert revisits(("top center", "top right", "top center", "middle center", "bottom center"))
     assert not is_demanding(("top center", "top right", "middle right", "bottom center"))
@@ -62,7 +64,7 @@ def test_the_generated_curriculum_never_draws_an_evaluation_route():
     rng = np.random.default_rng(0)
     drawn = {generator.draw(rng) for _ in range(3000)}
     assert not drawn & excluded
-    assert all(is_valid_route(route) and 3 <= len(route) <= 8 for route in drawn)
+    assert all(route_problem(route) is None and 3 <= len(route) <= 8 for route in drawn)
     assert {region for route in drawn for region in route} == set(REGIONS)  # bottom left and right too
     assert any(route[1:-1].count("top center") for route in drawn)  # top center is a target after the start
 

@@ -56,11 +56,6 @@ def route_problem(route: Sequence[str]) -> str | None:
     return None
 
 
-def is_valid_route(route: Sequence[str]) -> bool:
-    """Starts at top center, ends at bottom center, every step to a neighbouring region."""
-    return route_problem(route) is None
-
-
 def flies_upward(route: Sequence[str]) -> bool:
     """Some leg goes to a higher row (for example middle left -> top left)."""
     rows = [grid_position(r)[0] for r in route]

@@ -44,27 +44,38 @@ def region_room(lander, region: str) -> tuple[float, float]:
     return float(free.min()), float(free.mean() / (y_max - y_min))
 
 
-def room_table(env, seeds: Iterable[int]) -> str:
-    """A Markdown table of the air each bottom region leaves over the maps of ``seeds``: the least
-    free height (its minimum, 5th percentile and median over maps) and the share above the ground."""
+def _rooms(env, seeds: Iterable[int]) -> dict[str, np.ndarray]:
+    """Per bottom region, ``(least free height, share above ground)`` on each map of ``seeds``."""
     rooms = {region: [] for region in BOTTOM_REGIONS}
-    maps = 0
     for seed in seeds:
         env.reset(seed=seed)
-        maps += 1
         for region in BOTTOM_REGIONS:
             rooms[region].append(region_room(env.unwrapped, region))
-    lines = [
-        f"Over {maps} maps (env seeds). Free height: the region's top edge less the terrain under it, "
-        "in world units (a landed lander's center is 0.6 above the ground).",
-        "",
-        "| region | least free height: min | 5th percentile | median | share above ground: min | median |",
-        "|---|---:|---:|---:|---:|---:|",
-    ]
-    for region, values in rooms.items():
-        least, share = np.asarray(values).T
-        lines.append(
+    return {region: np.asarray(values).T for region, values in rooms.items()}
+
+
+def room_table(env, seeds: Iterable[int], lunar_env=None) -> str:
+    """A Markdown table of the air each bottom region leaves over the maps of ``seeds``: the least
+    free height (its minimum, 5th percentile and median over maps, in world units) and the share of
+    its area above the ground; with ``lunar_env`` (Gymnasium's own LunarLander), the same two medians
+    on its terrain beside them, the maps of the same seeds."""
+    seeds = list(seeds)
+    rooms = _rooms(env, seeds)
+    lunar = _rooms(lunar_env, seeds) if lunar_env is not None else None
+    header = "| region | least free height: min | 5th percentile | median | share above ground: min | median |"
+    rule = "|---|---:|---:|---:|---:|---:|"
+    if lunar is not None:
+        header += " LunarLander's terrain: least free height, median | share above ground, median |"
+        rule += "---:|---:|"
+    lines = [header, rule]
+    for region, (least, share) in rooms.items():
+        row = (
             f"| {region} | {least.min():.2f} | {np.percentile(least, 5):.2f} | {np.median(least):.2f} | "
             f"{share.min():.0%} | {np.median(share):.0%} |"
         )
+        if lunar is not None:
+            theirs, their_share = lunar[region]
+            none_left = " (0 on over 5% of maps)" if np.percentile(theirs, 5) == 0 else ""
+            row += f" {np.median(theirs):.2f}{none_left} | {np.median(their_share):.0%} |"
+        lines.append(row)
     return "\n".join(lines)

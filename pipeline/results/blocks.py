@@ -1,0 +1,309 @@
+"""The tables of the README and docs/ that quote results, each made by one function from what the
+repository holds (the runs' records under ``reports/``, the terrain of the env), so that no table is
+typed by hand: ``python -m pipeline compare --blocks`` says which differ from the pages (exit
+status 1 if any), ``--blocks --write`` writes them. A test runs it on the repository.
+
+A block is the text between ``<!-- name -->`` and ``<!-- /name -->`` of a page; :data:`BLOCKS`
+names each one, its page and the function that makes it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+from pipeline.config.params import ALGOS, PARAMS_FILE, Params, load_params
+from pipeline.evaluation.policies import ABLATIONS
+from pipeline.results.protocols import CONFIRMATION_SEEDS, confirmation_targets
+from pipeline.results.runs import CompareError
+from pipeline.results.summaries import per_path_summary, zero_shot_summary
+from pipeline.results.tables import (
+    algorithms_table,
+    averages_markdown,
+    checks_table,
+    encoders_markdown,
+    headline_table,
+    paper_tables,
+    per_path_table,
+    protocol_table,
+    summary_markdown,
+    targets_markdown,
+    zero_shot_table,
+)
+
+# The records each block is made from: `dvc exp show --json` documents and the runs' reports/eval folders.
+SEEDS_FILE = "reports/seeds.json"  # the reference run (seed 0) and the other development seeds
+SUMMARY_FILE = "reports/summary.json"  # `compare --seeds --summary` of the development seeds
+ALGORITHMS_FILE = "reports/algorithms.json"  # the other algorithms on the development seeds
+CONFIRMATION_FILE = "reports/confirmation.json"  # the confirmation run's seeds
+CONFIRMATION_FOLDERS = "reports/confirmation"  # each confirmation seed's reports/eval, as seed<N>/eval
+PAPER_PROTOCOL_FILE = "reports/paper_protocol.json"
+PAPER_PROTOCOL_FOLDER = "reports/paper_protocol/seed5/eval"
+ALGORITHMS_CONFIRMATION_FILE = "reports/trials/algorithms_confirmation.json"  # PPO and DDPG, seeds 5-9
+ALGORITHMS_CONFIRMATION_FOLDERS = "reports/trials/algorithms_confirmation"  # <algo>/seed<N>/eval
+EXPERIMENTS_FILE = "reports/experiments.json"  # the earlier PPO and DDPG experiments
+KANNADA_ENCODERS_FILE = "reports/trials/kannada_encoders.json"
+KANNADA_BY_LANGUAGE_FILE = "reports/trials/kannada_encoders_by_language.json"
+KANNADA_FILE = "reports/trials/kannada_zero_shot.json"
+KANNADA_FOLDERS = "reports/trials/kannada_zero_shot"  # seed<N>/eval: each run's multi agent's reports/eval
+TERRAIN_SEEDS = 2000  # maps the terrain table is measured over (env seeds 0-1999)
+
+REFERENCE_PAGE = "docs/experiments/reference-run.md"
+CONFIRMATION_PAGE = "docs/experiments/confirmation-run.md"
+PAPER_PROTOCOL_PAGE = "docs/experiments/paper-protocol.md"
+ALGORITHMS_CONFIRMATION_PAGE = "docs/experiments/algorithms-confirmation.md"
+KANNADA_ENCODERS_PAGE = "docs/experiments/kannada-encoders.md"
+KANNADA_PAGE = "docs/experiments/kannada-zero-shot.md"
+# The suites whose one-seed paper-protocol rows the README quotes: new paths, away from the corners.
+README_PROTOCOL_SUITES = ("unseen_telugu", "unseen_multi", "holdout_rest")
+
+
+class Records:
+    """What the blocks are made from, in the project folder ``root``, each file read once."""
+
+    def __init__(self, root: Path) -> None:
+        self.root = Path(root)
+        self._read: dict[str, object] = {}
+
+    def read(self, path: str):
+        if path not in self._read:
+            file = self.root / path
+            try:
+                self._read[path] = json.loads(file.read_text(encoding="utf-8"))
+            except (OSError, json.JSONDecodeError) as error:
+                raise CompareError(f"cannot read {file}: {error}") from None
+        return self._read[path]
+
+    @cached_property
+    def params(self) -> Params:
+        return load_params(self.root / PARAMS_FILE)
+
+    def paper_curricula(self) -> dict[str, tuple[str, ...]]:
+        """The curricula the paper trains (not the generated ones), with their languages."""
+        return {name: langs for name, langs in self.params.curricula.items() if name not in self.params.generated}
+
+    def seed_folders(self, folder: str) -> dict[str, Path]:
+        """Label (the folder, as a user passes it to ``compare --per-path``) -> each ``seed<N>/eval``
+        folder under ``folder``, by seed."""
+        found = sorted((self.root / folder).glob("seed*/eval"), key=lambda f: int(f.parent.name[4:]))
+        return {f.relative_to(self.root).as_posix(): f for f in found}
+
+    @cached_property
+    def confirmation(self) -> dict:
+        return per_path_summary(self.seed_folders(CONFIRMATION_FOLDERS))
+
+    def algorithms_confirmation(self) -> dict[str, dict[int, Path]]:
+        """Algorithm -> seed -> that run's reports/eval folder."""
+        by_algo: dict[str, dict[int, Path]] = {}
+        for folder in sorted((self.root / ALGORITHMS_CONFIRMATION_FOLDERS).glob("*/seed*/eval")):
+            by_algo.setdefault(folder.parent.parent.name, {})[int(folder.parent.name[4:])] = folder
+        return {algo: dict(sorted(runs.items())) for algo, runs in sorted(by_algo.items())}
+
+
+def seeds_label(seeds: Iterable[int]) -> str:
+    """``seeds 5-9`` for a run of three or more consecutive seeds, else ``seeds 5, 6`` or ``seed 5``."""
+    seeds = sorted(seeds)
+    if len(seeds) > 2 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return f"seed{'s' * (len(seeds) > 1)} {', '.join(map(str, seeds))}"
+
+
+# --- The blocks ------------------------------------------------------------------------------------
+
+
+REFERENCE_COLUMNS = (
+    "agent",
+    "suite",
+    "success",
+    "faithful",
+    "reward",
+    "strict reward",
+    "paper published (SAC)",
+    *(name.replace("_", " ") for name in ABLATIONS),
+    "text swapped: went to the region shown",
+    "pilot success",
+    "tour success",
+    "tour faithful",
+    "same start: pairs with other first targets parted",
+    "episodes",
+)
+
+
+def reference_run_table(records: Records) -> str:
+    """Seed 0's evaluation, every curriculum and suite, from its committed ``reports/eval`` files."""
+    rows = ["| " + " | ".join(REFERENCE_COLUMNS) + " |", "|---|---|" + "---:|" * (len(REFERENCE_COLUMNS) - 2)]
+    for curriculum in records.params.curricula:
+        folder = f"reports/eval/{curriculum}"
+        metrics = records.read(f"{folder}/metrics.json")
+        ablated = {a: records.read(f"{folder}/ablations/{a}.json") for a in ABLATIONS}
+        pilot, tour = records.read(f"{folder}/pilot.json"), records.read(f"{folder}/tour.json")
+        same_start = records.read(f"{folder}/same_start.json")
+        for name, m in metrics.items():
+            parted = same_start[name]["first_target_differs_parted_rate"]
+            cells = [
+                curriculum,
+                name,
+                *(
+                    f"{m[f'{r}_rate']:.0%} [{m[f'{r}_ci95'][0]:.0%}, {m[f'{r}_ci95'][1]:.0%}]"
+                    for r in ("success", "faithful")
+                ),
+                f"{m['reward']:.1f}",
+                f"{m['reward_strict']:.1f}",
+                "–" if m["paper_published"] is None else f"{m['paper_published']:g}",
+                *(f"{ablated[a][name]['success_rate']:.0%}" for a in ABLATIONS),
+                f"{ablated['text_swapped'][name]['went_to_shown_rate']:.0%}",
+                f"{pilot[name]['success_rate']:.0%}",
+                f"{tour[name]['success_rate']:.0%}",
+                f"{tour[name]['faithful_rate']:.0%}",
+                "–" if parted is None else f"{parted:.0%}",
+                str(m["episodes"]),
+            ]
+            rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def confirmation_block(records: Records) -> str:
+    summary = records.confirmation
+    targets = confirmation_targets(records.params.curricula)
+    return per_path_table(summary) + "\n\n" + targets_markdown(summary, targets)
+
+
+def headline_block(records: Records) -> str:
+    """The README's headline: the confirmation run over its seeds, with the targets."""
+    seeds = records.seed_folders(CONFIRMATION_FOLDERS)
+    if len(seeds) < len(CONFIRMATION_SEEDS):
+        raise CompareError(f"the headline waits for every confirmation seed; {CONFIRMATION_FOLDERS} has {len(seeds)}")
+    summary = records.confirmation
+    return headline_table(summary) + "\n\n" + targets_markdown(summary, confirmation_targets(records.params.curricula))
+
+
+def paper_protocol_block(records: Records) -> str:
+    """The paper protocol's one-seed rows beside the confirmation run's seed 5 and its five seeds."""
+    beside = {
+        "default, seed 5": records.root / CONFIRMATION_FOLDERS / "seed5" / "eval",
+        "paper protocol, seed 5": records.root / PAPER_PROTOCOL_FOLDER,
+    }
+    label = f"default, {seeds_label(CONFIRMATION_SEEDS)}"
+    return protocol_table(records.confirmation, label, beside, list(records.paper_curricula()))
+
+
+def readme_paper_protocol_block(records: Records) -> str:
+    """The README's part of :func:`paper_protocol_block`: its one-seed rows of new paths."""
+    lines = paper_protocol_block(records).splitlines()
+    quoted = [
+        line
+        for line in lines
+        if not line.startswith("| ")
+        or line.split(" | ")[0] == "| curriculum"
+        or (line.split(" | ")[1] in README_PROTOCOL_SUITES and "seeds 5-9" not in line)
+    ]
+    return "\n".join(quoted)
+
+
+def algorithms_confirmation_block(records: Records) -> str:
+    """The other algorithms beside SAC over their confirmation seeds (the same frames, pairs and paths)."""
+    sac_seeds = [int(label.split("/")[-2][4:]) for label in records.seed_folders(CONFIRMATION_FOLDERS)]
+    everyone = f"SAC, {seeds_label(sac_seeds)}"
+    summaries, algos = {everyone: records.confirmation}, {everyone: "sac"}
+    for algo, runs in sorted(records.algorithms_confirmation().items(), key=lambda a: ALGOS.index(a[0])):
+        label = f"{algo.upper()}, {seeds_label(runs)}"
+        summaries[label] = per_path_summary({f"seed{seed}": folder for seed, folder in runs.items()})
+        algos[label] = algo
+    return algorithms_table(summaries, algos, records.paper_curricula())
+
+
+def algorithm_paper_block(algo: str) -> Callable[[Records], str]:
+    """The paper suites path by path for one other algorithm, over its confirmation seeds."""
+
+    def make(records: Records) -> str:
+        runs = records.algorithms_confirmation().get(algo, {})
+        return paper_tables(per_path_summary({f"seed{seed}": folder for seed, folder in runs.items()}))
+
+    return make
+
+
+def kannada_zero_shot_block(records: Records) -> str:
+    return zero_shot_table(zero_shot_summary(records.seed_folders(KANNADA_FOLDERS), "kn"))
+
+
+def terrain_block(seeds: int = TERRAIN_SEEDS) -> str:
+    """The air each bottom region leaves over ``seeds`` maps, beside LunarLander's own terrain."""
+    import gymnasium as gym
+
+    from pipeline.lander.terrain import room_table
+
+    guided, lunar = gym.make("GuidedLunarLander-v0"), gym.make("LunarLander-v3", continuous=True)
+    return room_table(guided, range(seeds), lunar_env=lunar)
+
+
+@dataclass(frozen=True)
+class Block:
+    """One block: the page it is on, its marker's name, the function that makes it."""
+
+    page: str
+    name: str
+    make: Callable[[Records], str]
+
+
+BLOCKS: tuple[Block, ...] = (
+    Block("README.md", "headline", headline_block),
+    Block("README.md", "paper-protocol", readme_paper_protocol_block),
+    Block(REFERENCE_PAGE, "reference-run", reference_run_table),
+    Block(REFERENCE_PAGE, "summary", lambda r: summary_markdown(r.read(SUMMARY_FILE)).strip()),
+    Block(CONFIRMATION_PAGE, "confirmation", confirmation_block),
+    Block(CONFIRMATION_PAGE, "confirmation-checks", lambda r: checks_table(r.confirmation)),
+    Block(CONFIRMATION_PAGE, "confirmation-paper", lambda r: paper_tables(r.confirmation)),
+    Block(CONFIRMATION_PAGE, "confirmation-encoders", lambda r: encoders_markdown(r.read(CONFIRMATION_FILE))),
+    Block(PAPER_PROTOCOL_PAGE, "paper-protocol", paper_protocol_block),
+    Block(ALGORITHMS_CONFIRMATION_PAGE, "algorithms-confirmation", algorithms_confirmation_block),
+    *(
+        Block(ALGORITHMS_CONFIRMATION_PAGE, f"algorithms-confirmation-paper-{algo}", algorithm_paper_block(algo))
+        for algo in ALGOS
+        if algo != "sac"
+    ),
+    Block("docs/experiments/ppo-ddpg-earlier.md", "experiments", lambda r: averages_markdown(r.read(EXPERIMENTS_FILE))),
+    Block(KANNADA_ENCODERS_PAGE, "kannada-encoders", lambda r: encoders_markdown(r.read(KANNADA_ENCODERS_FILE))),
+    Block(
+        KANNADA_ENCODERS_PAGE,
+        "kannada-encoders-by-language",
+        lambda r: encoders_markdown(r.read(KANNADA_BY_LANGUAGE_FILE)),
+    ),
+    Block(KANNADA_PAGE, "kannada-zero-shot", kannada_zero_shot_block),
+    Block(KANNADA_PAGE, "kannada-zero-shot-encoders", lambda r: encoders_markdown(r.read(KANNADA_FILE))),
+    Block("docs/design.md", "terrain", lambda r: terrain_block()),
+)
+
+
+def _pattern(name: str) -> re.Pattern:
+    return re.compile(rf"(<!-- {re.escape(name)} -->\n)(.*?)(<!-- /{re.escape(name)} -->)", re.S)
+
+
+def page_block(text: str, name: str) -> str | None:
+    """The block ``name`` of a page's ``text``, stripped; None if the page has none."""
+    match = _pattern(name).search(text)
+    return None if match is None else match.group(2).strip()
+
+
+def stale_blocks(root: Path, write: bool = False) -> list[str]:
+    """``page: name`` of each block of :data:`BLOCKS` that differs from what its function makes from
+    the records in ``root`` (or that its page lacks); with ``write``, each one that differs written."""
+    records, stale = Records(root), []
+    pages: dict[str, str] = {}
+    for block in BLOCKS:
+        file = Path(root) / block.page
+        text = pages.setdefault(block.page, file.read_text(encoding="utf-8"))
+        made = block.make(records).strip()
+        committed = page_block(text, block.name)
+        if committed == made:
+            continue
+        stale.append(f"{block.page}: {block.name}" + (" (no such block)" if committed is None else ""))
+        if write and committed is not None:
+            pages[block.page] = _pattern(block.name).sub(
+                lambda m, made=made: m.group(1) + made + "\n" + m.group(3), text
+            )
+            file.write_text(pages[block.page], encoding="utf-8")
+    return stale

@@ -370,7 +370,7 @@ def _write_json(file: str, document, indent: int) -> None:
 def _compare(args: argparse.Namespace) -> int:
     from pipeline.config.params import load_params
     from pipeline.results.protocols import confirmation_targets
-    from pipeline.results.runs import CompareError, exp_show_document, select_runs
+    from pipeline.results.runs import CompareError, exp_show_document, run_folders, select_runs
     from pipeline.results.summaries import per_path_summary, summary_document, zero_shot_summary
     from pipeline.results.tables import (
         averages_markdown,
@@ -390,7 +390,9 @@ def _compare(args: argparse.Namespace) -> int:
         if args.zero_shot and not args.per_path:
             raise CompareError("--zero-shot reads the runs' reports/eval folders: give them with --per-path")
         if args.per_path:
-            runs = {folder: Path(folder) for folder in args.per_path}
+            runs = {label: folder for pattern in args.per_path for label, folder in run_folders(pattern).items()}
+            if not runs:
+                raise CompareError(f"--per-path names no folder: {' '.join(args.per_path)}")
             summary = zero_shot_summary(runs, args.zero_shot) if args.zero_shot else per_path_summary(runs)
             if args.summary is not None:
                 _write_json(args.summary, summary, indent=2)
@@ -424,6 +426,28 @@ def _compare(args: argparse.Namespace) -> int:
             print(summary_markdown(summary))
         else:
             print(averages_markdown(document) if args.averages else comparison_markdown(document))
+    except CompareError as error:
+        return _error(error)
+    return 0
+
+
+def _bundle(args: argparse.Namespace) -> int:
+    """``bundle``: a folder of a trial's records into one file, or back."""
+    from pipeline.results.runs import BUNDLE_SUFFIX, CompareError, pack_folder, unpack_folder
+
+    path = Path(args.path)
+    try:
+        if args.unpack:
+            if not path.name.endswith(BUNDLE_SUFFIX):
+                raise CompareError(f"--unpack reads a *{BUNDLE_SUFFIX} file, not {path}")
+            into = Path(args.into) if args.into else path.with_name(path.name.removesuffix(BUNDLE_SUFFIX))
+            unpack_folder(path, into)
+            print(f"unpacked {path} into {into}")
+            return 0
+        if not path.is_dir():
+            raise CompareError(f"{path} is not a folder")
+        bundle = path.with_name(path.name + BUNDLE_SUFFIX)
+        print(f"{pack_folder(path, bundle)} files of {path} in {bundle}")
     except CompareError as error:
         return _error(error)
     return 0
@@ -625,6 +649,15 @@ def main(argv: list[str] | None = None) -> int:
     protocol.add_argument("--seed", type=int, help="confirmation: one of its seeds (5-9)")
     protocol.set_defaults(run=_protocol)
 
+    bundle = commands.add_parser(
+        "bundle",
+        help="a folder of records into one <folder>.files.json (as reports/trials/ keeps them), or --unpack it",
+    )
+    bundle.add_argument("path", help="the folder; with --unpack, the .files.json file")
+    bundle.add_argument("--unpack", action="store_true", help="write the file's folder back")
+    bundle.add_argument("--into", metavar="DIR", help="with --unpack: where (default: beside it, without .files.json)")
+    bundle.set_defaults(run=_bundle)
+
     compare = commands.add_parser(
         "compare",
         help="SAC / PPO / DDPG tables from `dvc exp show --json`",
@@ -656,7 +689,8 @@ def main(argv: list[str] | None = None) -> int:
         "--per-path",
         metavar="FOLDER",
         nargs="+",
-        help="runs' reports/eval folders (one a seed, the same paths): faithful success and success per path, "
+        help="runs' reports/eval folders (one a seed, the same paths; FILE.files.json:GLOB for folders inside a "
+        "bundle, as reports/trials/ keeps them): faithful success and success per path, "
         "mean and interquartile mean with 95%% stratified-bootstrap intervals over seeds and paths",
     )
     compare.add_argument("--summary", metavar="FILE", help="with --seeds or --per-path: also write the summary as JSON")

@@ -907,3 +907,47 @@ def test_the_protocol_command_refuses_a_seed_outside_the_protocol(capsys):
     assert main(["protocol", "confirmation", "--seed", "0"]) == 2
     assert "seed 0 is not a confirmation seed; those are 5, 6, 7, 8, 9" in capsys.readouterr().err
     assert main(["protocol", "confirmation"]) == 2
+
+
+def test_a_folder_bundled_into_one_file_comes_back_byte_for_byte(tmp_path, capsys):
+    from pipeline.results.runs import run_folders
+
+    folder = tmp_path / "trial"
+    for name, data in {"seed5/eval/telugu/metrics.json": b'{"seen": 1}\n', "seed10/eval/a.csv": b"x,y\n1,2\n"}.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_bytes(data)
+    (folder / "curve.parquet").write_bytes(bytes(range(256)))  # not text
+    assert main(["bundle", str(folder)]) == 0
+    bundle = tmp_path / "trial.files.json"
+    assert "3 files of" in capsys.readouterr().out and bundle.is_file()
+    assert main(["bundle", "--unpack", str(bundle), "--into", str(tmp_path / "back")]) == 0
+    originals = {f.relative_to(folder): f.read_bytes() for f in folder.rglob("*") if f.is_file()}
+    assert {
+        f.relative_to(tmp_path / "back"): f.read_bytes() for f in (tmp_path / "back").rglob("*") if f.is_file()
+    } == originals
+    runs = run_folders("trial.files.json:seed*/eval", tmp_path)
+    assert list(runs) == ["trial.files.json:seed5/eval", "trial.files.json:seed10/eval"]  # by seed, not by text
+    assert (runs["trial.files.json:seed5/eval"] / "telugu" / "metrics.json").read_text() == '{"seen": 1}\n'
+
+
+def test_a_bundle_naming_a_file_outside_its_folder_is_refused(tmp_path):
+    from pipeline.results.runs import BUNDLE_FORMAT, CompareError, unpack_folder
+
+    bundle = tmp_path / "evil.files.json"
+    bundle.write_text(json.dumps({"format": BUNDLE_FORMAT, "files": {"../outside.txt": "x"}}))
+    with pytest.raises(CompareError, match="names a file outside its folder"):
+        unpack_folder(bundle, tmp_path / "into")
+    assert not (tmp_path / "outside.txt").exists()
+
+
+def test_per_path_reads_runs_inside_a_bundle_as_from_their_folders(monkeypatch, capsys):
+    monkeypatch.chdir(ROOT)
+    bundled = main(
+        ["compare", "--per-path", "reports/trials/kannada_zero_shot.files.json:seed*/eval", "--zero-shot", "kn"]
+    )
+    assert bundled == 0 and "Zero-shot in kn: 5 runs" in capsys.readouterr().out
+    assert main(["compare", "--per-path", "reports/trials/nothing.files.json:seed*/eval"]) == 2
+
+
+def test_the_trial_records_are_a_few_files():
+    assert len([f for f in (ROOT / "reports/trials").rglob("*") if f.is_file()]) < 200

@@ -20,13 +20,13 @@ from pipeline.results.blocks import (
     ALGORITHMS_CONFIRMATION_FILE,
     ALGORITHMS_FILE,
     CONFIRMATION_FILE,
-    CONFIRMATION_FOLDERS,
     CONFIRMATION_PAGE,
+    CONFIRMATION_RUNS,
     EXPERIMENTS_FILE,
     KANNADA_BY_LANGUAGE_FILE,
     KANNADA_ENCODERS_FILE,
     KANNADA_FILE,
-    KANNADA_FOLDERS,
+    KANNADA_RUNS,
     PAPER_PROTOCOL_FILE,
     PAPER_PROTOCOL_FOLDER,
     REFERENCE_PAGE,
@@ -193,7 +193,7 @@ def test_the_confirmation_seeds_are_the_committed_defaults_on_fresh_seeds(defaul
 
 def confirmation_folders() -> dict[str, object]:
     """Label (the folder, as a user passes it to ``compare --per-path``) -> each seed's eval folder."""
-    return Records(ROOT).seed_folders(CONFIRMATION_FOLDERS)
+    return Records(ROOT).run_folders(CONFIRMATION_RUNS)
 
 
 def test_each_confirmation_seed_has_its_evaluation_folder_and_it_is_the_runs():
@@ -389,7 +389,8 @@ def kannada_runs() -> dict[int, tuple[str, dict, dict]]:
 def test_the_kannada_runs_never_train_their_agent_on_kannada(default_params_document):
     runs = kannada_runs()
     assert 5 in runs and set(runs) <= set(CONFIRMATION_SEEDS)  # the confirmation seeds: none chose a default
-    folders = {}
+    folders = {int(folder.parent.name[4:]): folder for folder in Records(ROOT).run_folders(KANNADA_RUNS).values()}
+    assert sorted(folders) == sorted(runs), "one folder per run, the folders its block is made from"
     for seed, (name, evaluations, params) in sorted(runs.items()):
         defaults = confirmation_params(default_params_document, seed)
         expected = {
@@ -406,9 +407,6 @@ def test_the_kannada_runs_never_train_their_agent_on_kannada(default_params_docu
         }
         assert trained_with(params) == trained_with(expected), f"{name} is not the documented Kannada run"
         assert "kn" not in params["curricula"]["multi"]["languages"]  # zero-shot: never a Kannada phrase in training
-        folder = f"{KANNADA_FOLDERS}/seed{seed}/eval"
-        recorded = json.loads((ROOT / folder / "multi" / "metrics.json").read_text(encoding="utf-8"))
+        recorded = json.loads((folders[seed] / "multi" / "metrics.json").read_text(encoding="utf-8"))
         assert as_exp_show_records(recorded) == evaluations["multi"], f"{name}: the multi metrics are not the run's"
         assert set(KANNADA_SUITES) <= set(recorded)
-        folders[folder] = ROOT / folder
-    assert folders == Records(ROOT).seed_folders(KANNADA_FOLDERS)  # the folders its block is made from

@@ -19,7 +19,7 @@ from pathlib import Path
 from pipeline.config.params import ALGOS, PARAMS_FILE, Params, load_params
 from pipeline.evaluation.policies import ABLATIONS
 from pipeline.results.protocols import CONFIRMATION_SEEDS, confirmation_targets
-from pipeline.results.runs import CompareError
+from pipeline.results.runs import CompareError, run_folders
 from pipeline.results.summaries import per_path_summary, zero_shot_summary
 from pipeline.results.tables import (
     algorithms_table,
@@ -40,16 +40,16 @@ SEEDS_FILE = "reports/seeds.json"  # the reference run (seed 0) and the other de
 SUMMARY_FILE = "reports/summary.json"  # `compare --seeds --summary` of the development seeds
 ALGORITHMS_FILE = "reports/algorithms.json"  # the other algorithms on the development seeds
 CONFIRMATION_FILE = "reports/confirmation.json"  # the confirmation run's seeds
-CONFIRMATION_FOLDERS = "reports/confirmation"  # each confirmation seed's reports/eval, as seed<N>/eval
+CONFIRMATION_RUNS = "reports/confirmation/seed*/eval"  # each confirmation seed's reports/eval
 PAPER_PROTOCOL_FILE = "reports/paper_protocol.json"
 PAPER_PROTOCOL_FOLDER = "reports/paper_protocol/seed5/eval"
 ALGORITHMS_CONFIRMATION_FILE = "reports/trials/algorithms_confirmation.json"  # PPO and DDPG, seeds 5-9
-ALGORITHMS_CONFIRMATION_FOLDERS = "reports/trials/algorithms_confirmation"  # <algo>/seed<N>/eval
+ALGORITHMS_CONFIRMATION_RUNS = "reports/trials/algorithms_confirmation.files.json:*/seed*/eval"  # <algo>/seed<N>
 EXPERIMENTS_FILE = "reports/experiments.json"  # the earlier PPO and DDPG experiments
 KANNADA_ENCODERS_FILE = "reports/trials/kannada_encoders.json"
 KANNADA_BY_LANGUAGE_FILE = "reports/trials/kannada_encoders_by_language.json"
 KANNADA_FILE = "reports/trials/kannada_zero_shot.json"
-KANNADA_FOLDERS = "reports/trials/kannada_zero_shot"  # seed<N>/eval: each run's multi agent's reports/eval
+KANNADA_RUNS = "reports/trials/kannada_zero_shot.files.json:seed*/eval"  # each run's multi agent's reports/eval
 TERRAIN_SEEDS = 2000  # maps the terrain table is measured over (env seeds 0-1999)
 
 REFERENCE_PAGE = "docs/experiments/reference-run.md"
@@ -86,20 +86,19 @@ class Records:
         """The curricula the paper trains (not the generated ones), with their languages."""
         return {name: langs for name, langs in self.params.curricula.items() if name not in self.params.generated}
 
-    def seed_folders(self, folder: str) -> dict[str, Path]:
-        """Label (the folder, as a user passes it to ``compare --per-path``) -> each ``seed<N>/eval``
-        folder under ``folder``, by seed."""
-        found = sorted((self.root / folder).glob("seed*/eval"), key=lambda f: int(f.parent.name[4:]))
-        return {f.relative_to(self.root).as_posix(): f for f in found}
+    def run_folders(self, pattern: str) -> dict[str, Path]:
+        """Label (the folder, as a user passes it to ``compare --per-path``) -> each run's folder that
+        ``pattern`` names (:func:`pipeline.results.runs.run_folders`), by seed."""
+        return run_folders(pattern, self.root)
 
     @cached_property
     def confirmation(self) -> dict:
-        return per_path_summary(self.seed_folders(CONFIRMATION_FOLDERS))
+        return per_path_summary(self.run_folders(CONFIRMATION_RUNS))
 
     def algorithms_confirmation(self) -> dict[str, dict[int, Path]]:
         """Algorithm -> seed -> that run's reports/eval folder."""
         by_algo: dict[str, dict[int, Path]] = {}
-        for folder in sorted((self.root / ALGORITHMS_CONFIRMATION_FOLDERS).glob("*/seed*/eval")):
+        for folder in self.run_folders(ALGORITHMS_CONFIRMATION_RUNS).values():
             by_algo.setdefault(folder.parent.parent.name, {})[int(folder.parent.name[4:])] = folder
         return {algo: dict(sorted(runs.items())) for algo, runs in sorted(by_algo.items())}
 
@@ -174,9 +173,9 @@ def confirmation_block(records: Records) -> str:
 
 def headline_block(records: Records) -> str:
     """The README's headline: the confirmation run over its seeds, with the targets."""
-    seeds = records.seed_folders(CONFIRMATION_FOLDERS)
+    seeds = records.run_folders(CONFIRMATION_RUNS)
     if len(seeds) < len(CONFIRMATION_SEEDS):
-        raise CompareError(f"the headline waits for every confirmation seed; {CONFIRMATION_FOLDERS} has {len(seeds)}")
+        raise CompareError(f"the headline waits for every confirmation seed; {CONFIRMATION_RUNS}: {len(seeds)}")
     summary = records.confirmation
     return headline_table(summary) + "\n\n" + targets_markdown(summary, confirmation_targets(records.params.curricula))
 
@@ -184,7 +183,7 @@ def headline_block(records: Records) -> str:
 def paper_protocol_block(records: Records) -> str:
     """The paper protocol's one-seed rows beside the confirmation run's seed 5 and its five seeds."""
     beside = {
-        "default, seed 5": records.root / CONFIRMATION_FOLDERS / "seed5" / "eval",
+        "default, seed 5": records.root / "reports/confirmation/seed5/eval",
         "paper protocol, seed 5": records.root / PAPER_PROTOCOL_FOLDER,
     }
     label = f"default, {seeds_label(CONFIRMATION_SEEDS)}"
@@ -206,7 +205,7 @@ def readme_paper_protocol_block(records: Records) -> str:
 
 def algorithms_confirmation_block(records: Records) -> str:
     """The other algorithms beside SAC over their confirmation seeds (the same frames, pairs and paths)."""
-    sac_seeds = [int(label.split("/")[-2][4:]) for label in records.seed_folders(CONFIRMATION_FOLDERS)]
+    sac_seeds = [int(folder.parent.name[4:]) for folder in records.run_folders(CONFIRMATION_RUNS).values()]
     everyone = f"SAC, {seeds_label(sac_seeds)}"
     summaries, algos = {everyone: records.confirmation}, {everyone: "sac"}
     for algo, runs in sorted(records.algorithms_confirmation().items(), key=lambda a: ALGOS.index(a[0])):
@@ -227,7 +226,7 @@ def algorithm_paper_block(algo: str) -> Callable[[Records], str]:
 
 
 def kannada_zero_shot_block(records: Records) -> str:
-    return zero_shot_table(zero_shot_summary(records.seed_folders(KANNADA_FOLDERS), "kn"))
+    return zero_shot_table(zero_shot_summary(records.run_folders(KANNADA_RUNS), "kn"))
 
 
 def terrain_block(seeds: int = TERRAIN_SEEDS) -> str:

@@ -3,9 +3,12 @@ runs' ``reports/eval`` folders (their per-path tables). Any error is a :class:`C
 
 from __future__ import annotations
 
+import base64
 import fnmatch
 import json
+import re
 import subprocess
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -235,3 +238,72 @@ def run_suites(folder: Path, curriculum: str) -> dict[str, dict]:
         return {**suites, **(json.loads(parts.read_text(encoding="utf-8")) if parts.exists() else {})}
     except (OSError, json.JSONDecodeError) as error:
         raise CompareError(f"cannot read {base}'s metrics (stage evaluate makes them): {error}") from None
+
+
+# --- A trial's folders, kept as one file --------------------------------------------------------------
+
+BUNDLE_SUFFIX = ".files.json"  # reports/trials/<trial>.files.json: the files of a trial's folder
+BUNDLE_FORMAT = "guided-lander files 1"
+_unpacked: dict[Path, tempfile.TemporaryDirectory] = {}  # bundle -> where this process unpacked it
+
+
+def pack_folder(folder: Path, bundle: Path) -> int:
+    """Write every file under ``folder`` into the one JSON file ``bundle`` (text as text, anything
+    else as base64), paths relative to ``folder``; the number of files."""
+    files = {}
+    for file in sorted(Path(folder).rglob("*")):
+        if file.is_file():
+            data = file.read_bytes()
+            try:
+                files[file.relative_to(folder).as_posix()] = data.decode("utf-8")
+            except UnicodeDecodeError:
+                files[file.relative_to(folder).as_posix()] = {"base64": base64.b64encode(data).decode("ascii")}
+    document = {"format": BUNDLE_FORMAT, "files": files}
+    Path(bundle).write_text(json.dumps(document, indent=0, ensure_ascii=False, sort_keys=True) + "\n", encoding="utf-8")
+    return len(files)
+
+
+def unpack_folder(bundle: Path, into: Path) -> Path:
+    """Write the files of ``bundle`` (:func:`pack_folder`) under ``into``, as they were; ``into``."""
+    try:
+        document = json.loads(Path(bundle).read_text(encoding="utf-8"))
+        if document.get("format") != BUNDLE_FORMAT:
+            raise ValueError(f"not a {BUNDLE_FORMAT!r} file")
+        files = document["files"]
+    except (OSError, ValueError, KeyError, AttributeError) as error:
+        raise CompareError(f"cannot read {bundle} as a folder's files: {error}") from None
+    for name, content in files.items():
+        target = Path(into) / name
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise CompareError(f"{bundle} names a file outside its folder: {name!r}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(content, dict):
+            target.write_bytes(base64.b64decode(content["base64"]))
+        else:
+            target.write_text(content, encoding="utf-8")
+    return Path(into)
+
+
+def run_folders(pattern: str, root: Path = Path()) -> dict[str, Path]:
+    """The folders ``pattern`` (relative to ``root``) names, by label (the folder as named here): a
+    folder, a glob of folders (``reports/confirmation/seed*/eval``), or ``BUNDLE:INNER``, folders inside
+    a bundle of files (``reports/trials/kannada_zero_shot.files.json:seed*/eval``), unpacked once."""
+    if BUNDLE_SUFFIX + ":" in pattern:
+        name, inner = pattern.split(BUNDLE_SUFFIX + ":", 1)
+        bundle = Path(root) / (name + BUNDLE_SUFFIX)
+        key = bundle.resolve()
+        if key not in _unpacked:
+            _unpacked[key] = tempfile.TemporaryDirectory(prefix="guided-lander-")
+            unpack_folder(bundle, Path(_unpacked[key].name))
+        inside = Path(_unpacked[key].name)
+        found = sorted(inside.glob(inner), key=_seed_order) if inner else [inside]
+        return {f"{name}{BUNDLE_SUFFIX}:{f.relative_to(inside).as_posix()}": f for f in found if f.is_dir()}
+    if any(c in pattern for c in "*?["):
+        found = sorted(Path(root).glob(pattern), key=_seed_order)
+        return {f.relative_to(root).as_posix(): f for f in found if f.is_dir()}
+    return {pattern: Path(root) / pattern}
+
+
+def _seed_order(folder: Path) -> tuple:
+    """Folders in the order of the seeds in their names (seed10 after seed9)."""
+    return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", folder.as_posix()))

@@ -362,7 +362,7 @@ plots:
         reports/training/generated/plots/metrics/eval/mean_length.tsv: mean_length
       x_label: env steps
   - evaluation success per path (paper Tables 3-5):
-      template: bar_horizontal
+      template: paths_bar  # .dvc/plots/paths_bar.json: a 14-pixel band a path, a panel a curriculum
       x: success_rate
       y:
         reports/eval/telugu/paths.csv: label
@@ -370,7 +370,7 @@ plots:
         reports/eval/generated/paths.csv: label
       x_label: success rate (agent)
   - evaluation reward per path (paper Tables 3-5):
-      template: bar_horizontal
+      template: paths_bar  # .dvc/plots/paths_bar.json: a 14-pixel band a path, a panel a curriculum
       x: reward
       y:
         reports/eval/telugu/paths.csv: label

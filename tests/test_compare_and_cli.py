@@ -1,5 +1,10 @@
 import json
+import os
+import re
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 from conftest import ROOT
@@ -951,3 +956,24 @@ def test_per_path_reads_runs_inside_a_bundle_as_from_their_folders(monkeypatch, 
 
 def test_the_trial_records_are_a_few_files():
     assert len([f for f in (ROOT / "reports/trials").rglob("*") if f.is_file()]) < 200
+
+
+def documented_views() -> list[str]:
+    """The `dvc metrics` and `dvc dag` commands the README and docs/pipeline.md give, comments cut."""
+    views = []
+    for page in ("README.md", "docs/pipeline.md"):
+        for block in re.findall(r"```bash\n(.*?)```", (ROOT / page).read_text(encoding="utf-8"), re.S):
+            for line in block.splitlines():
+                if line.startswith(("dvc metrics", "dvc dag")):
+                    views.append(re.sub(r"\s+#.*$", "", line))
+    return views
+
+
+@pytest.mark.parametrize("view", documented_views())
+def test_every_documented_dvc_view_fits_120_columns(view):
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}", "COLUMNS": "200"}
+    done = subprocess.run(["bash", "-c", view], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    widest = max((len(line) for line in done.stdout.splitlines()), default=0)
+    assert widest <= 120, f"{view}: {widest} columns"
+    assert done.stdout or " diff" in view  # a diff of the committed run against itself is empty

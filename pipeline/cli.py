@@ -371,11 +371,12 @@ def _compare(args: argparse.Namespace) -> int:
     from pipeline.config.params import load_params
     from pipeline.results.protocols import confirmation_targets
     from pipeline.results.runs import CompareError, exp_show_document, run_folders, select_runs
-    from pipeline.results.summaries import per_path_summary, summary_document, zero_shot_summary
+    from pipeline.results.summaries import paired_summary, per_path_summary, summary_document, zero_shot_summary
     from pipeline.results.tables import (
         averages_markdown,
         comparison_markdown,
         encoders_markdown,
+        paired_table,
         per_path_markdown,
         summary_markdown,
         targets_markdown,
@@ -387,12 +388,18 @@ def _compare(args: argparse.Namespace) -> int:
             return _blocks(args.write)
         if args.write:
             raise CompareError("--write writes the blocks: give it with --blocks")
+        if args.against and not args.per_path:
+            raise CompareError("--against pairs runs with those of --per-path: give both")
         if args.zero_shot and not args.per_path:
             raise CompareError("--zero-shot reads the runs' reports/eval folders: give them with --per-path")
         if args.per_path:
             runs = {label: folder for pattern in args.per_path for label, folder in run_folders(pattern).items()}
             if not runs:
                 raise CompareError(f"--per-path names no folder: {' '.join(args.per_path)}")
+            if args.against:
+                baseline = {label: f for pattern in args.against for label, f in run_folders(pattern).items()}
+                print(paired_table(paired_summary(runs, baseline)))
+                return 0
             summary = zero_shot_summary(runs, args.zero_shot) if args.zero_shot else per_path_summary(runs)
             if args.summary is not None:
                 _write_json(args.summary, summary, indent=2)
@@ -692,6 +699,13 @@ def main(argv: list[str] | None = None) -> int:
         help="runs' reports/eval folders (one a seed, the same paths; FILE.files.json:GLOB for folders inside a "
         "bundle, as reports/trials/ keeps them): faithful success and success per path, "
         "mean and interquartile mean with 95%% stratified-bootstrap intervals over seeds and paths",
+    )
+    compare.add_argument(
+        "--against",
+        metavar="FOLDER",
+        nargs="+",
+        help="with --per-path: other runs' reports/eval folders, the same seeds in the same order; per suite, the "
+        "difference of the two sides paired by seed and path, with its 95%% interval",
     )
     compare.add_argument("--summary", metavar="FILE", help="with --seeds or --per-path: also write the summary as JSON")
     compare.add_argument(

@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pandas as pd
 import pytest
 from conftest import ROOT
 
@@ -512,7 +514,8 @@ def test_compare_per_path_counts_the_machines_and_the_same_start_partings(tmp_pa
     parts = per_path_summary(runs)["telugu"]
     assert parts["holdout_sides"]["paths"] == 2 and parts["holdout_sides"]["faithful"]["mean"] == 0.25
     assert parts["holdout_rest"]["paths"] == 1 and parts["holdout_rest"]["faithful"]["mean"] == 1.0
-    assert "| telugu | holdout_sides | 2 | 25% [25%, 25%] |" in out
+    low, high = parts["holdout_sides"]["faithful"]["mean_ci95"]  # two-level: the draw of its two paths
+    assert "| telugu | holdout_sides | 2 | 25% [" in out and low <= 0.25 <= high and low < high
 
 
 def test_compare_per_path_puts_the_ablations_and_baselines_over_runs_and_paths(tmp_path, capsys):
@@ -757,7 +760,8 @@ def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_put
     assert table[0].startswith("Trained on: 2 runs on a machine not recorded. Mean over 2 runs")
     assert table[2].endswith(" | ".join(HEADLINE_CHECKS.values()) + " |")
     row = [cell.strip() for cell in table[4].strip("|").split("|")]
-    assert row[:3] == ["telugu", "holdout", "3"] and row[3:5] == ["50% [50%, 50%]", "57% [57%, 57%]"]
+    # Both seeds alike on each of 3 drawn paths (1, 0.5, 0): the two-level interval is the draw of the paths.
+    assert row[:3] == ["telugu", "holdout", "3"] and row[3] == "50% [0%, 100%]" and row[4].startswith("57% [")
     assert row[5] == "–" and row[6] == "–" and row[7].startswith("67% [") and row[8:] == ["–", "–"]  # not run
     # Another protocol's run beside the summary, its rates with their Wilson intervals.
     other = tmp_path / "protocol" / "telugu"
@@ -977,3 +981,67 @@ def test_every_documented_dvc_view_fits_120_columns(view):
     widest = max((len(line) for line in done.stdout.splitlines()), default=0)
     assert widest <= 120, f"{view}: {widest} columns"
     assert done.stdout or " diff" in view  # a diff of the committed run against itself is empty
+
+
+def test_the_two_level_bootstrap_holds_the_draw_of_the_paths_where_the_stratified_one_cannot():
+    """50 drawn paths, half flown and half not, by every seed alike: the binomial's 50% +- 1.96 x 7.1%."""
+    from pipeline.results.statistics import stratified_estimates, suite_estimates, two_level_estimates
+
+    scores = np.tile(np.r_[np.zeros(25), np.ones(25)], (5, 1))
+    low, high = two_level_estimates(scores)["mean_ci95"]
+    assert low == pytest.approx(0.5 - 1.96 * np.sqrt(0.25 / 50), abs=0.02)
+    assert high == pytest.approx(0.5 + 1.96 * np.sqrt(0.25 / 50), abs=0.02)
+    assert stratified_estimates(scores)["mean_ci95"] == [0.5, 0.5]  # what the holdout was given before
+    assert suite_estimates(scores, drawn=True)["mean_ci95"] == [low, high]
+    assert suite_estimates(scores, drawn=False)["mean_ci95"] == [0.5, 0.5]
+    one_seed = two_level_estimates(scores[:1])["mean_ci95"]  # one seed: the paths alone
+    assert one_seed[0] < 0.4 and one_seed[1] > 0.6
+
+
+def test_the_two_level_bootstrap_keeps_each_seeds_agent_whole():
+    """A seed effect alone (each seed one score on every path): the interval of the seeds' means, which
+    resampling each path's seeds independently narrows."""
+    from pipeline.results.statistics import stratified_estimates, two_level_estimates
+
+    seeds = np.array([0.2, 0.5, 0.6, 0.9, 1.0])
+    scores = np.tile(seeds[:, None], (1, 50))
+    two_level = two_level_estimates(scores)
+    assert two_level["mean_ci95"] == pytest.approx(mean_interval(list(seeds))["ci95"], abs=0.03)
+    assert two_level["per_seed"] == [0.2, 0.5, 0.6, 0.9, 1.0]
+    narrow = stratified_estimates(scores)["mean_ci95"]
+    assert narrow[1] - narrow[0] < (two_level["mean_ci95"][1] - two_level["mean_ci95"][0]) / 3
+
+
+def fake_eval(folder, rates: dict[str, list[float]]) -> Path:
+    """A reports/eval folder with one curriculum's paths.csv: per suite, each path's rate."""
+    rows = [
+        {"suite": suite, "path": f"{suite} {i}", "success_rate": r, "faithful_rate": r, "episodes": 10}
+        for suite, values in rates.items()
+        for i, r in enumerate(values)
+    ]
+    (folder / "telugu").mkdir(parents=True)
+    pd.DataFrame(rows).to_csv(folder / "telugu" / "paths.csv", index=False)
+    return folder
+
+
+def test_a_paired_difference_pairs_seed_with_seed_and_path_with_path(tmp_path, capsys):
+    from pipeline.results.summaries import paired_summary
+
+    base = {"seen": [0.2, 0.9, 0.5], "holdout": [0.0, 1.0, 0.4, 0.6]}
+    shifted = {suite: [min(r + 0.1, 1.0) if r < 1 else r for r in values] for suite, values in base.items()}
+    runs = {f"new{s}": fake_eval(tmp_path / f"new{s}", shifted) for s in range(3)}
+    baseline = {f"old{s}": fake_eval(tmp_path / f"old{s}", base) for s in range(3)}
+    summary = paired_summary(runs, baseline)["curricula"]["telugu"]
+    # Path by path the same shift on every seed: a difference with no spread, however far apart the paths are.
+    assert summary["seen"]["success"]["difference"] == pytest.approx(0.1)
+    assert summary["seen"]["success"]["ci95"] == pytest.approx([0.1, 0.1])
+    assert summary["holdout"]["faithful"]["difference"] == pytest.approx(0.075)  # 3 of 4 drawn paths shifted
+    low, high = summary["holdout"]["faithful"]["ci95"]
+    assert 0 <= low < 0.075 < high <= 0.1  # the draw of the paths: some resamples hold the unshifted one more
+    with pytest.raises(CompareError, match="as many runs on each side"):
+        paired_summary(runs, dict(list(baseline.items())[:2]))
+    assert main(["compare", "--against", str(tmp_path / "old0")]) == 2
+    assert "--against pairs runs with those of --per-path" in capsys.readouterr().err
+    folders = [str(folder) for folder in runs.values()]
+    assert main(["compare", "--per-path", *folders, "--against", *map(str, baseline.values())]) == 0
+    assert "| telugu | seen | 3 |" in capsys.readouterr().out

@@ -90,12 +90,41 @@ def stratified_estimates(scores: np.ndarray, seed: int = 0, resamples: int = 10_
     }
 
 
-def over_runs_and_paths(matrix: np.ndarray, episodes: np.ndarray) -> dict:
-    """A ``(runs, paths)`` matrix of per-path rates -> its mean and 95% interval: the stratified
-    bootstrap (:func:`stratified_estimates`) over several runs; over one run, the Wilson interval of
-    its pooled episodes (``episodes``, the same shape), since one run's paths give no spread of runs."""
-    if len(matrix) > 1:
-        estimates = stratified_estimates(matrix)
+def two_level_estimates(scores: np.ndarray, seed: int = 0, resamples: int = 10_000) -> dict:
+    """:func:`stratified_estimates`' estimates of a ``(seeds, paths)`` matrix whose paths are a random
+    draw (the holdout, "any instruction"), its intervals from the two-level bootstrap: the paths
+    resampled with replacement, then whole seeds (each seed keeps its own score on every path drawn),
+    so that the interval holds the draw of the paths and the spread between seeds, each seed's agent
+    tied to all its paths. One seed: the paths alone are resampled."""
+    scores = np.asarray(scores, dtype=float)
+    seeds, paths = scores.shape
+    if seeds < 1 or paths < 1:
+        raise ValueError("two_level_estimates needs at least one seed and one path")
+    rng = np.random.default_rng(seed)
+    drawn_paths = rng.integers(0, paths, size=(resamples, 1, paths))
+    drawn_seeds = rng.integers(0, seeds, size=(resamples, seeds, 1))
+    resampled = scores[drawn_seeds, drawn_paths].reshape(resamples, -1)  # (resamples, seeds * paths)
+    out = {}
+    for name, statistic in {"mean": lambda x: x.mean(axis=-1), "iqm": lambda x: _iqm(x, axis=-1)}.items():
+        values = statistic(resampled)
+        out[name] = round(float(statistic(scores.reshape(1, -1))[0]), 4)
+        out[f"{name}_ci95"] = [round(float(v), 4) for v in np.percentile(values, [2.5, 97.5])]
+    return {**out, "per_seed": [round(float(v), 4) for v in scores.mean(axis=1)], "interval": "two-level"}
+
+
+def suite_estimates(scores: np.ndarray, drawn: bool) -> dict:
+    """A suite's :func:`two_level_estimates` if its paths are ``drawn`` (generated), else its
+    :func:`stratified_estimates` (fixed paths, the paper's: only the seeds vary)."""
+    return two_level_estimates(scores) if drawn else stratified_estimates(scores)
+
+
+def over_runs_and_paths(matrix: np.ndarray, episodes: np.ndarray, drawn: bool = False) -> dict:
+    """A ``(runs, paths)`` matrix of per-path rates -> its mean and 95% interval: :func:`suite_estimates`
+    over several runs, or over one run of ``drawn`` paths; over one run of fixed paths, the Wilson
+    interval of its pooled episodes (``episodes``, the same shape), since one run's paths give no spread
+    of runs."""
+    if len(matrix) > 1 or drawn:
+        estimates = suite_estimates(matrix, drawn)
         return {"mean": estimates["mean"], "ci95": estimates["mean_ci95"]}
     successes = int(round(float((matrix * episodes).sum())))
     trials = int(episodes.sum())

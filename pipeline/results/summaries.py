@@ -21,6 +21,7 @@ from pipeline.language.lexicon import default_lexicon
 from pipeline.language.suites import (
     HOLDOUT,
     SEEN,
+    holdout_language,
     listed_suite_names,
     suite_languages,
     suite_names,
@@ -34,7 +35,7 @@ from pipeline.results.runs import (
     paths_tables,
     trained_on,
 )
-from pipeline.results.statistics import mean_interval, over_runs_and_paths, stratified_estimates
+from pipeline.results.statistics import mean_interval, over_runs_and_paths, suite_estimates
 
 # The encoders' test-pair measures (stage embedding_report) summarized over seeds, with their labels.
 PER_LANGUAGE_MEASURES = {  # embedding_report's measures with one value per language -> their label
@@ -162,9 +163,11 @@ def _same_start_over_runs(runs: dict[str, Path], curriculum: str, name: str) -> 
 
 
 def per_path_summary(runs: dict[str, Path]) -> dict:
-    """Per curriculum and suite, :func:`stratified_estimates` of the agent's faithful success and
-    success per path (``paths.csv``) over ``runs`` (a label, such as ``"seed 5"``, -> a run's
-    ``reports/eval`` folder, or a copy of it). Every run must have flown the same paths."""
+    """Per curriculum and suite, :func:`~pipeline.results.statistics.suite_estimates` of the agent's
+    faithful success and success per path (``paths.csv``) over ``runs`` (a label, such as ``"seed 5"``,
+    -> a run's ``reports/eval`` folder, or a copy of it): the stratified bootstrap for the paper's fixed
+    paths, the two-level one for drawn paths (the holdout, its parts, its one-language rewritings).
+    Every run must have flown the same paths."""
     summary: dict = {
         "runs": list(runs),
         "machines": {label: trained_on(Path(folder)) for label, folder in runs.items()},
@@ -183,7 +186,8 @@ def per_path_summary(runs: dict[str, Path]) -> dict:
                         "(another holdout seed?): the paths must be the same to stratify by them"
                     )
                 matrix[label] = rows
-            entry = {**_stratified_entry(matrix), **_same_start_over_runs(runs, curriculum, name)}
+            drawn = is_drawn(name)
+            entry = {**_stratified_entry(matrix, drawn), **_same_start_over_runs(runs, curriculum, name)}
             if name in listed_suite_names():  # a paper suite: each path over the runs, beside the paper's numbers
                 entry["per_path"] = [
                     {
@@ -200,18 +204,24 @@ def per_path_summary(runs: dict[str, Path]) -> dict:
                 for part, through in HOLDOUT_PARTS.items():
                     subset = {label: rows[rows.through_bottom_sides == through] for label, rows in matrix.items()}
                     if len(next(iter(subset.values()))):
-                        summary[curriculum][part] = _stratified_entry(subset)
+                        summary[curriculum][part] = _stratified_entry(subset, drawn=True)
     return summary
 
 
-def _stratified_entry(matrix: dict[str, pd.DataFrame]) -> dict:
-    """A suite's rows of ``paths.csv`` per run -> its number of paths and :func:`stratified_estimates`
-    of each rate, and of each reading of the reward, where the rows have it; under ``checks``, the
-    same for each ablation and baseline rate (:data:`PER_PATH_CHECKS`)."""
+def is_drawn(suite_name: str) -> bool:
+    """Whether a suite's paths are a random draw (the holdout and its one-language rewritings), not a list."""
+    return suite_name == HOLDOUT or holdout_language(suite_name) is not None
+
+
+def _stratified_entry(matrix: dict[str, pd.DataFrame], drawn: bool = False) -> dict:
+    """A suite's rows of ``paths.csv`` per run -> its number of paths and the estimates
+    (:func:`~pipeline.results.statistics.suite_estimates`, two-level where the paths are ``drawn``) of
+    each rate, and of each reading of the reward, where the rows have it; under ``checks``, the same
+    for each ablation and baseline rate (:data:`PER_PATH_CHECKS`)."""
     first = next(iter(matrix.values()))
 
     def estimates(column: str) -> dict:
-        return stratified_estimates(np.stack([rows[column].to_numpy() for rows in matrix.values()]))
+        return suite_estimates(np.stack([rows[column].to_numpy() for rows in matrix.values()]), drawn)
 
     entry: dict = {"paths": len(first)}
     for column, measure in {**PER_PATH_RATES, **PER_PATH_REWARDS}.items():
@@ -275,7 +285,7 @@ def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
                 for side, parts in sides.items():
                     matrix = np.stack([part[column].to_numpy(dtype=float) for part in parts])
                     episodes = np.stack([part.episodes.to_numpy(dtype=float) for part in parts])
-                    entry[f"{measure}_{side}"] = over_runs_and_paths(matrix, episodes)
+                    entry[f"{measure}_{side}"] = over_runs_and_paths(matrix, episodes, drawn=is_drawn(name))
                 own_mean, zero_shot = entry[f"{measure}_own"]["mean"], entry[f"{measure}_zero_shot"]["mean"]
                 entry[f"{measure}_ratio"] = None if own_mean == 0 else round(zero_shot / own_mean, 4)
             out["curricula"].setdefault(curriculum, {})[name] = entry
@@ -285,3 +295,56 @@ def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
             "evaluate.suites, with the language in pairs.languages"
         )
     return out
+
+
+def paired_summary(runs: dict[str, Path], baseline: dict[str, Path]) -> dict:
+    """Per curriculum and suite that both flew, ``runs`` against ``baseline`` (label -> a run's
+    ``reports/eval`` folder, the same seeds in the same order): each one's mean faithful success and
+    success, and their difference paired by seed and path (run ``i`` of one against run ``i`` of the
+    other, path by path), with its interval (:func:`~pipeline.results.statistics.suite_estimates` of
+    the differences: two-level for drawn paths)."""
+    if len(runs) != len(baseline):
+        raise CompareError(
+            f"a paired difference needs as many runs on each side, the same seeds in the same order: "
+            f"{len(runs)} against {len(baseline)}"
+        )
+    ours, theirs = paths_tables(runs), paths_tables(baseline)
+    out: dict = {"runs": list(runs), "baseline": list(baseline), "curricula": {}}
+    for curriculum in (c for c in ours if c in theirs):
+        for name in ours[curriculum][next(iter(runs))].suite.unique():
+            sides = []
+            for tables in (ours[curriculum], theirs[curriculum]):
+                rows = [table[table.suite == name] for table in tables.values()]
+                sides.append(rows)
+            if any(r.empty for r in sides[1]) or any(
+                r.path.tolist() != sides[0][0].path.tolist() for r in [*sides[0], *sides[1]]
+            ):
+                continue  # a suite the baseline did not fly, or on other paths: nothing to pair
+            parts = {name: None}
+            if name == HOLDOUT and "through_bottom_sides" in sides[0][0]:  # and its parts, as per_path_summary
+                parts.update(HOLDOUT_PARTS)
+            for part, through in parts.items():
+                chosen = [
+                    [r if through is None else r[r.through_bottom_sides == through] for r in rows] for rows in sides
+                ]
+                if chosen[0][0].empty:
+                    continue
+                out["curricula"].setdefault(curriculum, {})[part] = _paired_entry(*chosen, drawn=is_drawn(name))
+    if not out["curricula"]:
+        raise CompareError("the two sides share no curriculum and suite flown on the same paths")
+    return out
+
+
+def _paired_entry(ours: list[pd.DataFrame], theirs: list[pd.DataFrame], drawn: bool) -> dict:
+    """One suite's rows of ``paths.csv`` per run on each side -> both means and the paired difference."""
+    entry: dict = {"paths": len(ours[0])}
+    for column, measure in PER_PATH_RATES.items():
+        a, b = (np.stack([r[column].to_numpy(dtype=float) for r in rows]) for rows in (ours, theirs))
+        difference = suite_estimates(a - b, drawn)
+        entry[measure] = {
+            "runs": round(float(a.mean()), 4),
+            "baseline": round(float(b.mean()), 4),
+            "difference": difference["mean"],
+            "ci95": difference["mean_ci95"],
+        }
+    return entry

@@ -40,6 +40,12 @@ from pipeline.results.summaries import (
     PER_PATH_REWARDS,
 )
 
+# What the intervals over runs and paths hold (pipeline.results.statistics.suite_estimates).
+INTERVALS = (
+    "stratified for the paper's paths (runs resampled within each path), two-level for drawn ones (paths, then "
+    "whole runs)"
+)
+
 
 def encoders_markdown(document) -> str:
     """The encoders' test-pair measures (stage ``embedding_report``) of each run in ``document``,
@@ -110,7 +116,7 @@ def _percent_cell(entry: dict | None) -> str:
 
 
 def _estimate_cell(entry: dict | None, key: str = "mean", spec: str = ".0%") -> str:
-    """``key`` (``mean`` or ``iqm``) of a :func:`stratified_estimates` entry with its interval; "–" for none."""
+    """``key`` (``mean`` or ``iqm``) of a ``suite_estimates`` entry with its interval; "–" for none."""
     return "–" if entry is None else _value_cell(entry[key], entry[f"{key}_ci95"], spec)
 
 
@@ -277,12 +283,12 @@ def _curricula(summary: dict) -> dict[str, dict]:
 
 def per_path_table(summary: dict) -> str:
     """The suites of :func:`per_path_summary`, one row each: faithful success and success, mean and
-    IQM, each with its 95% stratified-bootstrap interval over runs and paths; both readings of the
+    IQM, each with its 95% bootstrap interval over runs and paths (:data:`INTERVALS`); both readings of the
     reward (mean and interval); the same-start share of parted pairs; each run's faithful success."""
 
     lines = [
         f"Runs: {', '.join(summary['runs'])}. Per path, each run's rate over its episodes; mean and interquartile "
-        "mean (IQM) over runs and paths, with 95% stratified-bootstrap intervals (runs resampled within each path). "
+        f"mean (IQM) over runs and paths, with 95% bootstrap intervals, {INTERVALS}. "
         "Same start: of the pairs of flights from one env seed whose instructions name other first targets, the "
         "share that parted (mean over runs [bootstrap interval over runs]).",
         *([machines_line(summary["machines"])] if "machines" in summary else []),
@@ -315,12 +321,12 @@ HEADLINE_CHECKS = {  # checks_table's columns the headline keeps: is the text wh
 
 def headline_table(summary: dict) -> str:
     """The README's headline: per curriculum and suite of :func:`per_path_summary`, faithful success,
-    success and the reward's paper reading (mean over runs and paths, 95% stratified-bootstrap
+    success and the reward's paper reading (mean over runs and paths, 95% bootstrap
     interval), and four of :func:`checks_table`'s columns (:data:`HEADLINE_CHECKS`); the rest on the
     results page."""
     lines = [
-        f"{machines_line(summary['machines'])} Mean over {len(summary['runs'])} runs and the paths [95% stratified-"
-        "bootstrap interval].",
+        f"{machines_line(summary['machines'])} Mean over {len(summary['runs'])} runs and the paths [95% bootstrap "
+        f"interval: {INTERVALS}].",
         "",
         "| curriculum | suite | paths | faithful | success | reward | " + " | ".join(HEADLINE_CHECKS.values()) + " |",
         "|---|---|---:|---:|---:|---:|" + "---:|" * len(HEADLINE_CHECKS),
@@ -396,12 +402,12 @@ def algorithms_table(
 
 def checks_table(summary: dict) -> str:
     """The ablations and baselines of :func:`per_path_summary`, one row a suite: each one's rate, mean
-    over runs and paths with its 95% stratified-bootstrap interval, beside the agent's faithful success
+    over runs and paths with its 95% bootstrap interval, beside the agent's faithful success
     and success ("–" where the runs have no such column)."""
     columns = list(PER_PATH_CHECKS)
     lines = [
-        "Ablations and baselines: each one's rate per path and run, mean over runs and paths [95% stratified-"
-        "bootstrap interval], flown from the agent's episode seeds.",
+        f"Ablations and baselines: each one's rate per path and run, mean over runs and paths [95% bootstrap "
+        f"interval: {INTERVALS}], flown from the agent's episode seeds.",
         "",
         "| curriculum | suite | paths | faithful | success | " + " | ".join(PER_PATH_CHECKS.values()) + " |",
         "|---|---|---:|---:|---:|" + "---:|" * len(columns),
@@ -450,7 +456,11 @@ def zero_shot_table(summary: dict) -> str:
     """:func:`zero_shot_summary` as a table: each zero-shot suite beside its routes in the curriculum's
     own languages, and the ratio against :data:`ZERO_SHOT_TARGET`."""
     runs = len(summary["runs"])
-    interval = "stratified bootstrap over runs and paths" if runs > 1 else "Wilson, over the run's episodes"
+    interval = (
+        f"bootstrap over runs and paths, {INTERVALS}"
+        if runs > 1
+        else "Wilson, over the run's episodes; two-level over the drawn paths"
+    )
     lines = [
         f"Zero-shot in {summary['language']}: {runs} run{'s' if runs > 1 else ''} ({', '.join(summary['runs'])}); "
         f"mean over paths [95% interval: {interval}]; the ratio of the means, against the target "
@@ -481,7 +491,7 @@ def per_path_markdown(summary: dict) -> str:
 
 
 def targets_markdown(summary: dict, targets: Sequence[Target]) -> str:
-    """Each target beside its suite's mean over runs and paths with the stratified-bootstrap
+    """Each target beside its suite's mean over runs and paths with the bootstrap
     interval: met by the mean, and by the whole interval."""
 
     def reaches(value: float, target: Target) -> bool:
@@ -507,4 +517,26 @@ def targets_markdown(summary: dict, targets: Sequence[Target]) -> str:
         lines.append(
             f"| {target.curriculum} | {target.suite} | {target.measure} | {wanted} | {value} | {met} | {low} |"
         )
+    return "\n".join(lines)
+
+
+def paired_table(summary: dict) -> str:
+    """:func:`~pipeline.results.summaries.paired_summary` as Markdown: per curriculum and suite, both
+    sides' means and their paired difference with its 95% interval."""
+    lines = [
+        f"Runs: {', '.join(summary['runs'])}; against: {', '.join(summary['baseline'])}. The difference of "
+        "the means, paired by seed (the runs in order) and path, with its 95% bootstrap interval "
+        "(stratified for the paper's paths, two-level for drawn ones).",
+        "",
+        "| curriculum | suite | paths | faithful | against | difference | success | against | difference |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for curriculum, suites in summary["curricula"].items():
+        for name, entry in suites.items():
+            cells = [curriculum, name, str(entry["paths"])]
+            for measure in PER_PATH_RATES.values():
+                e = entry[measure]
+                difference = _value_cell(e["difference"], e["ci95"], "+.0%")
+                cells += [f"{e['runs']:.0%}", f"{e['baseline']:.0%}", difference]
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

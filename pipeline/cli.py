@@ -460,6 +460,35 @@ def _bundle(args: argparse.Namespace) -> int:
     return 0
 
 
+def _terrain_effect(args: argparse.Namespace) -> int:
+    """``terrain-effect``: the paper's suites on this project's terrain and on LunarLander's own."""
+    from pipeline.config.params import load_params
+    from pipeline.core.machine import machine_description, use_torch_threads
+    from pipeline.results.terrain_effect import terrain_effect, terrain_effect_table
+    from pipeline.training.shipped import ENCODERS, SHIPPED
+
+    use_torch_threads()
+    params = load_params()
+    agents = Path(args.agents) if args.agents else SHIPPED
+    encoders = Path(args.encoders) if args.encoders else agents / ENCODERS
+    rows = terrain_effect(params, agents, encoders, args.episodes, args.curricula)
+    if args.save:
+        record = {
+            "machine": machine_description(),
+            "agents": agents.as_posix(),
+            "episodes": args.episodes,
+            "rows": rows,
+        }
+        _write_json(args.save, record, indent=1)
+    print(
+        f"Machine: {machine_description()}. The agents of {agents}, the scripted pilot; {args.episodes} flights a "
+        f"path from the evaluation's env seeds (seed {params.seed}), the same on both terrains; success and "
+        "faithful with their Wilson intervals over the flights, the paper reading's mean reward.\n"
+    )
+    print(terrain_effect_table(rows))
+    return 0
+
+
 def _protocol(args: argparse.Namespace) -> int:
     """``protocol``: the ``dvc exp run`` command of a confirmation seed or the paper protocol."""
     import yaml
@@ -645,6 +674,17 @@ def main(argv: list[str] | None = None) -> int:
         "--curricula", nargs="+", metavar="CURRICULUM", help="ship only these (default: all of params.yaml)"
     )
     ship_command.set_defaults(run=_ship)
+
+    terrain = commands.add_parser(
+        "terrain-effect",
+        help="the paper's suites flown on this project's terrain and on LunarLander's own, nothing retrained",
+    )
+    terrain.add_argument("--episodes", type=_positive, default=5, help="flights a path (default 5)")
+    terrain.add_argument("--agents", metavar="DIR", help="agents to fly, one folder a curriculum (default: shipped)")
+    terrain.add_argument("--encoders", metavar="DIR", help="their encoders (default: <agents>/encoders)")
+    terrain.add_argument("--curricula", nargs="+", metavar="CURRICULUM", help="default: the paper curricula")
+    terrain.add_argument("--save", metavar="FILE", help="also write the rows as JSON (the record its docs table reads)")
+    terrain.set_defaults(run=_terrain_effect)
 
     protocol = commands.add_parser(
         "protocol",

@@ -110,3 +110,39 @@ def test_the_pilot_flies_starts_away_from_the_path():
             _, _, terminated, truncated, info = env.step(pilot.act(env.unwrapped))
         successes += info["is_success"]
     assert successes >= 27
+
+
+@pytest.mark.parametrize("seed", [0, 7, 123])
+def test_the_lunar_terrain_is_lunarlanders_own_and_the_lowered_one_its_sides_scaled(seed):
+    lunar = gym.make("GuidedLunarLander-v0", terrain="lunar").unwrapped
+    lowered = gym.make("GuidedLunarLander-v0").unwrapped
+    theirs = gym.make("LunarLander-v3", continuous=True).unwrapped
+    for env in (lunar, lowered, theirs):
+        env.reset(seed=seed)
+    points = [[tuple(map(float, p)) for p in poly[:2]] for poly in theirs.sky_polys]
+    assert [[tuple(map(float, p)) for p in poly[:2]] for poly in lunar.sky_polys] == points
+    assert [[tuple(map(float, p)) for p in poly[:2]] for poly in lowered.sky_polys] != points
+    assert max(y for poly in lowered.sky_polys for _, y in poly[:2]) <= max(SIDE_TERRAIN_TOP, lowered.helipad_y)
+
+
+def test_an_unknown_terrain_names_the_valid_ones():
+    with pytest.raises(ValueError, match="terrain 'flat' is not one of lowered, lunar"):
+        gym.make("GuidedLunarLander-v0", terrain="flat")
+
+
+def test_the_terrain_effect_flies_each_suite_on_both_terrains_from_the_same_seeds(default_params_document):
+    from conftest import ROOT
+
+    from pipeline.config.params import parse_params
+    from pipeline.results.terrain_effect import terrain_effect, terrain_effect_table
+
+    params = parse_params(default_params_document)
+    shipped = ROOT / "models/shipped"
+    rows = terrain_effect(params, shipped, shipped / "encoders", episodes=1, curricula=["telugu"])
+    keys = {(r["suite"], r["flyer"], r["terrain"]) for r in rows}
+    assert keys == {
+        (s, f, t) for s in ("seen", "unseen_telugu") for f in ("pilot", "agent") for t in ("lowered", "lunar")
+    }
+    assert {r["episodes"] for r in rows if r["suite"] == "seen"} == {9}  # one flight of each of its 9 paths
+    table = terrain_effect_table(rows).splitlines()
+    assert len(table) == 2 + 4 and table[2].startswith("| telugu | seen | pilot | 9 | ")

@@ -25,6 +25,10 @@ PARTICLE_AGEING = 0.15  # life an engine particle loses per step (Gymnasium ages
 # edge (4.44): bottom left and right were often too low to hover in. Away from the pad the terrain
 # keeps its shape scaled down to at most this height, leaving those regions >= 2.4 units of air.
 SIDE_TERRAIN_TOP = 2.0
+# The terrain an env flies: this project's (the sides lowered) or LunarLander's own, to measure what
+# the lowering does (``pipeline.results.terrain_effect``); training and evaluation fly the first.
+LOWERED, LUNAR = "lowered", "lunar"
+TERRAINS = (LOWERED, LUNAR)
 LUNAR_TERRAIN_TOP = 0.99 * WORLD_H / 2  # the highest LunarLander's smoothed terrain can reach
 
 PathSpec = str | Instruction | Sequence[str]
@@ -138,7 +142,8 @@ class GuidedLunarLander(LunarLander):
 
     ## Arguments
     ``gym.make("GuidedLunarLander-v0", paths=None, languages=None, render_mode=None, generator=None,
-    part_way=0.0, away_start=0.0, reward_reading="paper")``.
+    part_way=0.0, away_start=0.0, reward_reading="paper", terrain="lowered")``
+    (``terrain="lunar"``: LunarLander's own terrain, for measuring what the lowering changes).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
@@ -153,7 +158,10 @@ class GuidedLunarLander(LunarLander):
         part_way: float = 0.0,
         away_start: float = 0.0,
         reward_reading: str = "paper",
+        terrain: str = LOWERED,
     ) -> None:
+        if terrain not in TERRAINS:
+            raise ValueError(f"terrain {terrain!r} is not one of {', '.join(TERRAINS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode {render_mode!r} is not supported; use one of {self.metadata['render_modes']}"
@@ -169,7 +177,9 @@ class GuidedLunarLander(LunarLander):
             part_way=part_way,
             away_start=away_start,
             reward_reading=reward_reading,
+            terrain=terrain,
         )
+        self.terrain = terrain
         for name, share in (("part_way", part_way), ("away_start", away_start)):
             if not 0.0 <= share <= 1.0:
                 raise ValueError(f"{name} is a share of episodes, in [0, 1], not {share}")
@@ -220,7 +230,8 @@ class GuidedLunarLander(LunarLander):
             self._check_start(chosen, start, origin)
         self._episode_started = False  # LunarLander.reset takes one physics step of its own
         observation, _ = super().reset(seed=seed)
-        self._lower_side_terrain()
+        if self.terrain == LOWERED:
+            self._lower_side_terrain()
         if chosen is not None:
             self.path = chosen
         elif self.generator is not None:

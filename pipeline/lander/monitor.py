@@ -10,6 +10,7 @@ from stable_baselines3.common.monitor import Monitor
 
 import pipeline  # noqa: F401  (registers GuidedLunarLander-v0)
 from pipeline.grid.routes import RouteGenerator
+from pipeline.lander.env import LOWERED
 from pipeline.lander.shaping import ProgressShaping, Shaping
 
 
@@ -19,6 +20,7 @@ def monitored_env(
     generator: RouteGenerator | None = None,
     part_way: float = 0.0,
     away_start: float = 0.0,
+    terrain: str = LOWERED,
 ) -> gym.Env:
     """The rendering env on the training paths in ``languages`` (or on the ``generator``'s routes),
     with SB3's episode Monitor; ``part_way`` of its episodes start part way along their path,
@@ -37,6 +39,7 @@ def monitored_env(
         part_way=part_way,
         away_start=away_start,
         reward_reading=shaping.reading if shaping is not None else "paper",
+        terrain=terrain,
     )
     env = Monitor(env, info_keywords=("is_success",))
     if shaping is not None and shaping.active:

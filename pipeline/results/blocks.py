@@ -51,6 +51,7 @@ KANNADA_BY_LANGUAGE_FILE = "reports/trials/kannada_encoders_by_language.json"
 KANNADA_FILE = "reports/trials/kannada_zero_shot.json"
 KANNADA_RUNS = "reports/trials/kannada_zero_shot.files.json:seed*/eval"  # each run's multi agent's reports/eval
 TERRAIN_SEEDS = 2000  # maps the terrain table is measured over (env seeds 0-1999)
+TERRAIN_EFFECT_FILE = "reports/terrain_effect.json"  # `guided-lander terrain-effect --save`
 
 REFERENCE_PAGE = "docs/experiments/reference-run.md"
 CONFIRMATION_PAGE = "docs/experiments/confirmation-run.md"
@@ -239,6 +240,19 @@ def terrain_block(seeds: int = TERRAIN_SEEDS) -> str:
     return room_table(guided, range(seeds), lunar_env=lunar)
 
 
+def terrain_effect_block(records: Records) -> str:
+    """The paper's suites on both terrains, from the record of ``guided-lander terrain-effect --save``."""
+    from pipeline.results.terrain_effect import terrain_effect_table
+
+    record = records.read(TERRAIN_EFFECT_FILE)
+    caption = (
+        f"Machine: {record['machine']}; the agents of `{record['agents']}` and the scripted pilot, "
+        f"{record['episodes']} flights a path from the evaluation's env seeds, the same on both terrains; success "
+        "and faithful with their Wilson intervals over the flights, the paper reading's mean reward."
+    )
+    return caption + "\n\n" + terrain_effect_table(record["rows"])
+
+
 @dataclass(frozen=True)
 class Block:
     """One block: the page it is on, its marker's name, the function that makes it."""
@@ -274,6 +288,7 @@ BLOCKS: tuple[Block, ...] = (
     Block(KANNADA_PAGE, "kannada-zero-shot", kannada_zero_shot_block),
     Block(KANNADA_PAGE, "kannada-zero-shot-encoders", lambda r: encoders_markdown(r.read(KANNADA_FILE))),
     Block("docs/design.md", "terrain", lambda r: terrain_block()),
+    Block("docs/design.md", "terrain-effect", terrain_effect_block),
 )
 
 

@@ -763,16 +763,16 @@ def test_the_headline_keeps_the_rates_and_four_checks_and_the_protocol_table_put
     # Both seeds alike on each of 3 drawn paths (1, 0.5, 0): the two-level interval is the draw of the paths.
     assert row[:3] == ["telugu", "holdout", "3"] and row[3] == "50% [0%, 100%]" and row[4].startswith("57% [")
     assert row[5] == "–" and row[6] == "–" and row[7].startswith("67% [") and row[8:] == ["–", "–"]  # not run
-    # Another protocol's run beside the summary, its rates with their Wilson intervals.
-    other = tmp_path / "protocol" / "telugu"
-    other.mkdir(parents=True)
+    # Another protocol's one run beside the summary: on the holdout's drawn paths, its rates over the draw
+    # of its paths (two-level, one seed); its reward from its metrics.
+    other = paths_folder(tmp_path, "protocol", [0.0, 0.5, 0.25, 0.25]) / "telugu"
     metrics = {"faithful_rate": 0.25, "faithful_ci95": [0.1, 0.5], "success_rate": 0.5}
     (other / "metrics.json").write_text(json.dumps({"holdout": {**metrics, "success_ci95": [0.3, 0.7], "reward": -5}}))
     table = protocol_table(summary, "default, 2 runs", {"paper protocol, seed 5": other.parent}, ["telugu"])
     assert table.splitlines()[2].startswith("| telugu | holdout | default, 2 runs | 50% [")
-    assert table.splitlines()[3] == (
-        "| telugu | holdout | paper protocol, seed 5 | 25% [10%, 50%] | 50% [30%, 70%] | -5.0 |"
-    )
+    row = table.splitlines()[3]
+    assert row.startswith("| telugu | holdout | paper protocol, seed 5 | 25% [") and row.endswith(" | -5.0 |")
+    assert "25% [10%, 50%]" not in row  # not the Wilson interval of its episodes
     (other / "metrics.json").write_text(json.dumps({"seen": metrics}))
     with pytest.raises(CompareError, match="did not fly holdout"):
         protocol_table(summary, "default", {"paper protocol": other.parent}, ["telugu"])

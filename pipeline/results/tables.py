@@ -10,6 +10,7 @@ from pathlib import Path
 from pipeline.config.params import ALGOS
 from pipeline.evaluation.evaluate import (
     BASELINES,
+    HOLDOUT_PARTS,
     TOUR_BASELINE,
     title,
 )
@@ -38,6 +39,8 @@ from pipeline.results.summaries import (
     PER_PATH_CHECKS,
     PER_PATH_RATES,
     PER_PATH_REWARDS,
+    is_drawn,
+    per_path_summary,
 )
 
 # What the intervals over runs and paths hold (pipeline.results.statistics.suite_estimates).
@@ -349,14 +352,16 @@ def _summary_cells(entry: dict) -> list[str]:
 def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricula: Sequence[str]) -> str:
     """For each of ``curricula`` and each suite of :func:`per_path_summary` but ``seen``, the summary's
     row (called ``label``: over its runs and paths) beside each of ``runs`` (label -> a run's
-    ``reports/eval`` folder: one seed, its rates with Wilson intervals over the episodes): the default
-    protocol beside another."""
+    ``reports/eval`` folder: one seed; its rates on the paper's paths with Wilson intervals over the
+    episodes, on drawn paths with the two-level bootstrap's over the paths): the default protocol
+    beside another."""
     lines = [
         "| curriculum | suite | run | faithful | success | reward |",
         "|---|---|---|---:|---:|---:|",
     ]
     for curriculum in curricula:
         flown = {label: run_suites(folder, curriculum) for label, folder in runs.items()}
+        over_paths = {label: per_path_summary({label: folder})[curriculum] for label, folder in runs.items()}
         for name, entry in _curricula(summary)[curriculum].items():
             if name == SEEN:
                 continue
@@ -365,7 +370,10 @@ def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricul
                 if name not in suites:
                     raise CompareError(f"{run}: its {curriculum} agent did not fly {name}")
                 m = suites[name]
-                cells = [_value_cell(m[f"{k}_rate"], m[f"{k}_ci95"], ".0%") for k in ("faithful", "success")]
+                if is_drawn(name) or name in HOLDOUT_PARTS:
+                    cells = [_estimate_cell(over_paths[run][name][k]) for k in ("faithful", "success")]
+                else:
+                    cells = [_value_cell(m[f"{k}_rate"], m[f"{k}_ci95"], ".0%") for k in ("faithful", "success")]
                 lines.append(f"| {curriculum} | {name} | {run} | " + " | ".join(cells) + f" | {m['reward']:.1f} |")
     return "\n".join(lines)
 

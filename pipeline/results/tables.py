@@ -359,9 +359,12 @@ def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricul
         "| curriculum | suite | run | faithful | success | reward |",
         "|---|---|---|---:|---:|---:|",
     ]
+    over_paths: dict[str, dict] = {}  # each run's per_path_summary, every curriculum, made once
     for curriculum in curricula:
         flown = {label: run_suites(folder, curriculum) for label, folder in runs.items()}
-        over_paths = {label: per_path_summary({label: folder})[curriculum] for label, folder in runs.items()}
+        for run, folder in runs.items():
+            if run not in over_paths:
+                over_paths[run] = per_path_summary({run: folder})
         for name, entry in _curricula(summary)[curriculum].items():
             if name == SEEN:
                 continue
@@ -371,7 +374,7 @@ def protocol_table(summary: dict, label: str, runs: Mapping[str, Path], curricul
                     raise CompareError(f"{run}: its {curriculum} agent did not fly {name}")
                 m = suites[name]
                 if is_drawn(name) or name in HOLDOUT_PARTS:
-                    cells = [_estimate_cell(over_paths[run][name][k]) for k in ("faithful", "success")]
+                    cells = [_estimate_cell(over_paths[run][curriculum][name][k]) for k in ("faithful", "success")]
                 else:
                     cells = [_value_cell(m[f"{k}_rate"], m[f"{k}_ci95"], ".0%") for k in ("faithful", "success")]
                 lines.append(f"| {curriculum} | {name} | {run} | " + " | ".join(cells) + f" | {m['reward']:.1f} |")

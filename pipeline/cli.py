@@ -658,6 +658,26 @@ def _blocks(write: bool) -> int:
     return 1 if (stale and not write) or missing else 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    """``sweep``: a grid of experiments as Ray tasks (``pipeline.cluster.sweep``)."""
+    from pipeline.cluster.sweep import SweepSettings, run_sweep
+    from pipeline.core.errors import PipelineError
+
+    root = project_root(Path.cwd().resolve())
+    if root is None:
+        return _error("sweep runs in the project's folder (where params.yaml and dvc.yaml are)")
+    try:
+        import ray  # noqa: F401 - the optional extra
+    except ImportError:
+        return _error("the sweep needs Ray: `pip install -e '.[cluster]'` (.ci/setup installs it)")
+    given = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(SweepSettings)}
+    settings = SweepSettings(**{name: value for name, value in given.items() if value is not None})
+    try:
+        return run_sweep(settings, root, out=lambda line: print(line, flush=True))
+    except PipelineError as error:
+        return _error(error)
+
+
 def _error(error: Exception | str) -> int:
     """A user's mistake (bad instruction, missing agent, no experiments): its message, exit status 2."""
     print(f"error: {error}", file=sys.stderr)
@@ -968,6 +988,54 @@ def main(argv: list[str] | None = None) -> int:
     )
     compare.add_argument("--write", action="store_true", help="with --blocks: write the blocks that differ")
     compare.set_defaults(run=_compare)
+
+    sweep = commands.add_parser(
+        "sweep",
+        help="a grid of `dvc exp run -S` overrides, each experiment a task on a Ray cluster, pulled back here",
+        description="Each experiment of the grid (every combination of the -S values) runs on a Ray worker: a clean "
+        "clone of this commit, `dvc exp run`, `dvc exp push` to the git and DVC remotes; then the sweep pulls them "
+        "(`dvc exp pull`) and writes their comparison and a summary. Experiments already on the git remote are "
+        "skipped; a task whose worker dies runs again and its training resumes from its checkpoints.",
+    )
+    sweep.add_argument(
+        "targets", nargs="*", help="stages to run (`dvc exp run`'s targets; default: the whole pipeline)"
+    )
+    sweep.add_argument(
+        "-S",
+        "--set-param",
+        dest="overrides",
+        metavar="KEY=V1,V2",
+        action="append",
+        required=True,
+        help="one axis of the grid: values separated by commas, or range(a,b); given again, another axis",
+    )
+    sweep.add_argument("--name", dest="prefix", default="sweep", help="the experiments' name prefix (default: sweep)")
+    sweep.add_argument(
+        "--address",
+        help="the Ray cluster: auto (the one this machine joined with `ray start`) or ray://HOST:10001; "
+        "default: a Ray started on this machine for the sweep",
+    )
+    sweep.add_argument("--num-cpus", type=_positive, help="without --address: the local Ray's CPUs (default: all)")
+    sweep.add_argument("--cpus-per-task", type=float, default=2, help="CPUs each experiment asks for (default 2)")
+    sweep.add_argument("--gpus-per-task", type=float, default=0, help="GPUs each experiment asks for (default 0)")
+    sweep.add_argument("--retries", type=int, default=3, help="runs again of a task whose worker died (default 3)")
+    sweep.add_argument("--git-remote", default="origin", help="the git remote the workers clone and push to")
+    sweep.add_argument("--dvc-remote", help="the DVC remote for the outputs (default: the project's default remote)")
+    sweep.add_argument(
+        "--checkpoints",
+        metavar="DIR",
+        help="the trainings' checkpoint folder, shared by the workers (default: $GUIDED_LANDER_CHECKPOINTS, "
+        "else ~/.cache/guided-lander/checkpoints)",
+    )
+    sweep.add_argument(
+        "--workdir",
+        metavar="DIR",
+        default=None,
+        help="each worker's folder for its clones and logs (default: the temporary folder's guided-lander-sweep)",
+    )
+    sweep.add_argument("--report", metavar="FILE", help="write the comparison there instead of to the screen")
+    sweep.add_argument("--summary", metavar="FILE", help="also write the summary (a row a task) as JSON")
+    sweep.set_defaults(run=_sweep)
 
     args = parser.parse_args(argv)
     root = project_root(Path.cwd())

@@ -1,6 +1,8 @@
 import copy
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,48 @@ ROOT = Path(__file__).resolve().parents[1]
 # array for array hold with it.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(ROOT / ".pytest_cache" / "jax"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+
+
+def stage_env() -> dict:
+    return {
+        **os.environ,
+        # Stage commands call `python`: make it this interpreter, whether or not a venv is active.
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+        "DVC_NO_ANALYTICS": "1",
+        "GIT_AUTHOR_NAME": "smoke",
+        "GIT_AUTHOR_EMAIL": "smoke@example.invalid",
+        "GIT_COMMITTER_NAME": "smoke",
+        "GIT_COMMITTER_EMAIL": "smoke@example.invalid",
+    }
+
+
+def run(args: list[str], cwd: Path, extra_env: dict[str, str] | None = None) -> str:
+    """Run a command with :func:`stage_env`; its output, or a failed assertion with it."""
+    result = subprocess.run(args, cwd=cwd, env={**stage_env(), **(extra_env or {})}, capture_output=True, text=True)
+    assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
+    return result.stdout + result.stderr
+
+
+def git_copy(dest: Path, params_document: dict) -> Path:
+    """``dest`` made a git repository of the working tree (its tracked and new files) with
+    ``params_document`` as params.yaml, all committed."""
+    listed = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split("\0")
+    for name in filter(None, listed):
+        source = ROOT / name
+        if source.is_file():
+            (dest / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, dest / name)
+    (dest / "params.yaml").write_text(yaml.safe_dump(params_document, allow_unicode=True), encoding="utf-8")
+    run(["git", "init", "-q", "-b", "main"], dest)
+    run(["git", "add", "-A"], dest)
+    run(["git", "commit", "-q", "-m", "smoke"], dest)
+    return dest
 
 
 @pytest.fixture

@@ -25,6 +25,7 @@ LAYERS = (
     ("training",),  # agents, their training envs, checkpoints, shipping
     ("results",),  # compare, bench, plots
     ("stages",),  # one module per DVC stage
+    ("cluster",),  # a sweep of experiments on a Ray cluster
     ("cli", "__main__", "add_language"),  # the command line, and its commands that run stages' code
 )
 

@@ -890,22 +890,14 @@ def test_the_protocol_command_runs_exactly_the_protocols_params(protocol, seed, 
     """Its -S overrides, applied to params.yaml as `dvc exp run` applies them, give the protocol's params."""
     import shlex
 
-    import yaml
-
+    from pipeline.cluster.grid import apply_overrides
     from pipeline.results.protocols import confirmation_params, paper_protocol_params
 
     assert main(["protocol", protocol, *(["--seed", str(seed)] if seed else [])]) == 0
     words = shlex.split(capsys.readouterr().out)
     assert words[:3] == ["dvc", "exp", "run"] and words[-2] == "-n"
-    applied = json.loads(json.dumps(default_params_document))
-    for flag, override in zip(words[3:-2:2], words[4:-2:2], strict=True):
-        assert flag == "-S"
-        key, value = override.split("=", 1)
-        *sections, last = key.split(".")
-        node = applied
-        for section in sections:
-            node = node[section]
-        node[last] = yaml.safe_load(value)
+    assert set(words[3:-2:2]) == {"-S"}
+    applied = apply_overrides(default_params_document, words[4:-2:2])
     expected = (
         confirmation_params(default_params_document, seed) if seed else paper_protocol_params(default_params_document)
     )

@@ -12,7 +12,8 @@ def name_of(requirement: str) -> str:
 
 def test_the_lock_file_pins_every_declared_dependency_exactly():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = {name_of(r) for r in project["dependencies"] + project["optional-dependencies"]["dev"]}
+    extras = project["optional-dependencies"]
+    declared = {name_of(r) for r in project["dependencies"] + extras["dev"] + extras["cluster"]}
     pinned = {}
     for line in (ROOT / "requirements.lock").read_text().splitlines():
         if line and not line.startswith("#"):

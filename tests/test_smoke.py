@@ -5,7 +5,6 @@ a second run does nothing, and a param change reruns only the stages that read i
 """
 
 import json
-import os
 import re
 import shutil
 import signal
@@ -18,7 +17,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import ROOT, policy_parameters, shown_numbers, with_overrides
+from conftest import git_copy, policy_parameters, run, shown_numbers, stage_env, with_overrides
 
 from pipeline.config.params import RECORD_VARIABLE
 from pipeline.evaluation.evaluate import BASELINES, HOLDOUT_PARTS, SUMMARY_KEYS
@@ -53,25 +52,6 @@ EMBEDDING_REPORT_FILES = (
 )
 
 
-def stage_env() -> dict:
-    return {
-        **os.environ,
-        # Stage commands call `python`: make it this interpreter, whether or not a venv is active.
-        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-        "DVC_NO_ANALYTICS": "1",
-        "GIT_AUTHOR_NAME": "smoke",
-        "GIT_AUTHOR_EMAIL": "smoke@example.invalid",
-        "GIT_COMMITTER_NAME": "smoke",
-        "GIT_COMMITTER_EMAIL": "smoke@example.invalid",
-    }
-
-
-def run(args: list[str], cwd: Path, extra_env: dict[str, str] | None = None) -> str:
-    result = subprocess.run(args, cwd=cwd, env={**stage_env(), **(extra_env or {})}, capture_output=True, text=True)
-    assert result.returncode == 0, f"{' '.join(args)} failed:\n{result.stdout}\n{result.stderr}"
-    return result.stdout + result.stderr
-
-
 def dvc(*args: str, cwd: Path) -> str:
     return run([sys.executable, "-m", "dvc", *args], cwd)
 
@@ -79,23 +59,7 @@ def dvc(*args: str, cwd: Path) -> str:
 @pytest.fixture(scope="module")
 def project(tmp_path_factory, tiny_params_document) -> Path:
     """A git copy of the working tree (tracked and new files) with tiny params, after `dvc repro`."""
-    dest = tmp_path_factory.mktemp("project")
-    listed = subprocess.run(
-        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout.split("\0")
-    for name in filter(None, listed):
-        source = ROOT / name
-        if source.is_file():
-            (dest / name).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(source, dest / name)
-    (dest / "params.yaml").write_text(yaml.safe_dump(tiny_params_document, allow_unicode=True), encoding="utf-8")
-    run(["git", "init", "-q"], dest)
-    run(["git", "add", "-A"], dest)
-    run(["git", "commit", "-q", "-m", "smoke"], dest)
+    dest = git_copy(tmp_path_factory.mktemp("project"), tiny_params_document)
     # Each stage's process (and those it starts) records the params keys it reads.
     result = subprocess.run(
         [sys.executable, "-m", "dvc", "repro"],

@@ -116,7 +116,14 @@ def test_the_progress_reader_finds_the_stage_and_the_bars_steps_per_second(tmp_p
         reader.feed(b"\rtrain_agent telugu:  45%|####5     | 90000/200000 [01:51<02:15, 812.31step/s]")
         reader.feed(b"\rtrain_agent multi:  10%|#         | 20000/200000 [01:51<02:15, 1234.5step/s]")
         reader.flush(force=True)
-    assert board.updates[-1] == ("e", "running", "train_agent: telugu 45% 812 step/s, multi 10% 1,234 step/s")
+        assert board.updates[-1] == ("e", "running", "train_agent: telugu 45% 812 step/s, multi 10% 1,234 step/s")
+        reader.feed(b"Running stage 'train_encoders':\n")
+        reader.feed(b"\rtrain_encoders:   0%|          | 0/600 [00:00<?, ?epoch/s]")
+        reader.feed(
+            b"\rtrain_encoders:   2%|          | 12/600 [00:14<11:39,  1.17s/epoch, best_epoch=9, train=0.5505]"
+        )
+        reader.flush(force=True)
+    assert board.updates[-1] == ("e", "running", "train_encoders: 2% 1.17 s/epoch")
     assert (tmp_path / "log").read_bytes().startswith(b"Running stage 'train_agent'")
 
 

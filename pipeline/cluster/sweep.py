@@ -234,9 +234,10 @@ def run_sweep(settings: SweepSettings, root: Path, task: Callable[[TaskSpec], di
     for name in already & set(states):
         states[name].state = "pushed earlier"
     todo = [e for e in experiments if e.name not in already]
+    count = f"{len(experiments)} experiment{'s' * (len(experiments) != 1)}"
     out(
-        f"sweep: {len(experiments)} experiments of commit {remotes.commit[:7]}, {len(experiments) - len(todo)} "
-        f"pushed earlier; git remote {remotes.git_url}, DVC remote {remotes.dvc_remote} ({remotes.dvc_url})"
+        f"sweep: {count} of commit {remotes.commit[:7]}, {len(experiments) - len(todo)} pushed earlier; "
+        f"git remote {remotes.git_url}, DVC remote {remotes.dvc_remote} ({remotes.dvc_url})"
     )
     if todo:
         run_tasks(settings, remotes, todo, states, task, out)

@@ -33,9 +33,10 @@ GIT_REMOTE = "origin"  # the clone's name for the git remote it was cloned from
 LOG_TAIL = 25  # lines of a failed task's log in its error
 REPORT_EVERY_S = 2.0  # seconds between a running task's progress reports
 STAGE_LINE = re.compile(r"Running stage '([^']+)'")
-# A tqdm bar: "train_agent telugu:  45%|####5     | 90000/200000 [01:51<02:15, 812.31step/s]"
+# A tqdm bar, its rate the first thing after the times (a postfix may follow):
+# "train_agent telugu:  45%|####5     | 90000/200000 [01:51<02:15, 812.31step/s]"
 BAR = re.compile(
-    r"(?P<label>[^:\r\n|]+?):\s+(?P<percent>\d+)%\|[^|]*\|[^\[]*\[[^\]]*?(?P<rate>[\d.]+)(?P<unit>[^\s,\]]+)\]"
+    r"(?P<label>[^:\r\n|]+?):\s+(?P<percent>\d+)%\|[^|]*\|[^\[]*\[[\d:]+<[\d:?]+,\s*(?P<rate>[\d.]+)(?P<unit>[^\s,\]]+)"
 )
 
 
@@ -114,10 +115,10 @@ class ProgressReader:
             if stage:
                 self.stage, self.bars = stage[1], {}
             for bar in BAR.finditer(piece):
-                label = bar["label"].strip().removeprefix(self.stage.split("@")[0]).strip() or self.stage
+                label = bar["label"].strip().removeprefix(self.stage.split("@")[0]).strip()  # the stage is said once
                 unit = bar["unit"]  # "step/s", or "s/step" while a step takes more than a second
                 rate = f"{bar['rate']} {unit}" if unit.startswith("s/") else f"{float(bar['rate']):,.0f} {unit}"
-                self.bars[label] = f"{label} {bar['percent']}% {rate}"
+                self.bars[label] = f"{label} {bar['percent']}% {rate}".strip()
         self.flush()
 
     def flush(self, force: bool = False) -> None:

@@ -27,9 +27,12 @@ from pipeline.results.tables import (
     checks_table,
     encoders_markdown,
     headline_table,
+    mean_rates_table,
     paper_tables,
     per_path_table,
     protocol_table,
+    rate_cell,
+    rates_table,
     summary_markdown,
     targets_markdown,
     zero_shot_table,
@@ -56,6 +59,9 @@ REWARD_CEILING_FILE = "reports/reward_ceiling.json"  # `guided-lander reward-cei
 FEW_SHOT_FILE = "reports/trials/few_shot_kn.json"  # `guided-lander few-shot kn --save`
 CROSS_LANGUAGE_FILE = "reports/trials/cross_language_telugu.json"  # `guided-lander cross-language --save`
 ADDED_LANGUAGE_PAGE = "docs/experiments/added-language.md"
+REWARD_READING_PAGE = "docs/experiments/reward-reading.md"
+REWARD_READING_RUNS = "reports/trials/reward_reading.files.json:"  # <reading>-s<seed>/, multi-<reading>-s0/
+READINGS = ("strict", "paper")
 BENCH_FILE = "reports/bench/{what}.json"  # `python -m pipeline bench <what> --save`
 PERFORMANCE_PAGE = "docs/performance.md"
 
@@ -153,10 +159,8 @@ def reference_run_table(records: Records) -> str:
             cells = [
                 curriculum,
                 name,
-                *(
-                    f"{m[f'{r}_rate']:.0%} [{m[f'{r}_ci95'][0]:.0%}, {m[f'{r}_ci95'][1]:.0%}]"
-                    for r in ("success", "faithful")
-                ),
+                rate_cell(m, "success"),
+                rate_cell(m, "faithful"),
                 f"{m['reward']:.1f}",
                 f"{m['reward_strict']:.1f}",
                 "–" if m["paper_published"] is None else f"{m['paper_published']:g}",
@@ -311,6 +315,43 @@ def bench_block(what: str) -> Callable[[Records], str]:
     return make
 
 
+def reward_reading_runs(records: Records, curriculum: str) -> dict[tuple[str, int], dict]:
+    """(reading, seed) -> the agent's evaluation metrics, for the reward-reading trial's Telugu or
+    multi agents (the trial's own evaluation, ``agent_metrics.json`` of each run's folder)."""
+    (root,) = records.run_folders(REWARD_READING_RUNS).values()
+    prefix = "" if curriculum == "telugu" else f"{curriculum}-"
+    found = {}
+    for reading in READINGS:
+        for folder in sorted(root.glob(f"{prefix}{reading}-s*")):
+            found[reading, int(folder.name.rsplit("-s", 1)[1])] = json.loads(
+                (folder / "agent_metrics.json").read_text()
+            )
+    return found
+
+
+REWARD_READING_SUITES = {
+    "telugu": ("seen", "unseen_telugu", "holdout", "holdout_sides", "holdout_rest"),
+    "multi": ("seen", "mixed", "unseen_multi", "holdout", "holdout_sides", "holdout_rest"),
+}
+
+
+def reward_reading_block(curriculum: str) -> Callable[[Records], str]:
+    def make(records: Records) -> str:
+        runs = reward_reading_runs(records, curriculum)
+        suites = REWARD_READING_SUITES[curriculum]
+        if curriculum == "telugu":
+            return rates_table(("reading", "seed"), [((r, str(s)), m) for (r, s), m in runs.items()], suites)
+        return rates_table(("reading",), [((r,), m) for (r, _), m in runs.items()], suites)
+
+    return make
+
+
+def reward_reading_means_block(records: Records) -> str:
+    runs = reward_reading_runs(records, "telugu")
+    columns = {reading: [m for (r, _), m in runs.items() if r == reading] for reading in READINGS}
+    return mean_rates_table(columns, REWARD_READING_SUITES["telugu"])
+
+
 @dataclass(frozen=True)
 class Block:
     """One block: the page it is on, its marker's name, the function that makes it."""
@@ -352,6 +393,9 @@ BLOCKS: tuple[Block, ...] = (
     Block(PERFORMANCE_PAGE, "bench-agents", bench_block("agents")),
     Block(ADDED_LANGUAGE_PAGE, "few-shot", few_shot_block),
     Block(ADDED_LANGUAGE_PAGE, "cross-language", cross_language_block),
+    Block(REWARD_READING_PAGE, "reward-reading-telugu", reward_reading_block("telugu")),
+    Block(REWARD_READING_PAGE, "reward-reading-telugu-means", reward_reading_means_block),
+    Block(REWARD_READING_PAGE, "reward-reading-multi", reward_reading_block("multi")),
 )
 
 

@@ -123,6 +123,47 @@ def _estimate_cell(entry: dict | None, key: str = "mean", spec: str = ".0%") -> 
     return "–" if entry is None else _value_cell(entry[key], entry[f"{key}_ci95"], spec)
 
 
+def rate_cell(metrics: Mapping, rate: str) -> str:
+    """A suite's ``success`` or ``faithful`` rate with its 95% Wilson interval, from evaluation metrics
+    (:func:`pipeline.evaluation.evaluate.summarize`'s keys): ``94% [88%, 98%]``."""
+    return _value_cell(metrics[f"{rate}_rate"], metrics[f"{rate}_ci95"], ".0%")
+
+
+RATES_COLUMNS = ("suite", "faithful", "success", "reward (paper reading)", "strict reward", "episodes")
+
+
+def rates_table(labels: Sequence[str], runs: Sequence[tuple[Sequence[str], Mapping]], suites: Sequence[str]) -> str:
+    """A row a run and suite: the run's ``labels`` cells, the suite, faithful success and success with
+    their 95% Wilson intervals over its episodes, both readings' mean reward and the episodes; ``runs``:
+    each run's label cells and its evaluation metrics (suite -> :func:`summarize`'s keys)."""
+    columns = (*labels, *RATES_COLUMNS)
+    numeric = [all(cells[i].isdigit() for cells, _ in runs) for i in range(len(labels))]  # seeds: right-aligned
+    rule = (
+        "|" + "".join("---:|" if right else "---|" for right in numeric) + "---|" + "---:|" * (len(RATES_COLUMNS) - 1)
+    )
+    lines = ["| " + " | ".join(columns) + " |", rule]
+    for cells, metrics in runs:
+        for name in suites:
+            m = metrics[name]
+            row = [*cells, name, rate_cell(m, "faithful"), rate_cell(m, "success")]
+            row += [f"{m['reward']:.1f}", f"{m['reward_strict']:.1f}", str(m["episodes"])]
+            lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def mean_rates_table(columns: Mapping[str, Sequence[Mapping]], suites: Sequence[str]) -> str:
+    """A row a suite, a column a setting: the mean over that setting's runs of faithful success,
+    success and the paper reading's reward (``faithful / success / reward``)."""
+    lines = ["| suite | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for name in suites:
+        cells = []
+        for runs in columns.values():
+            means = [sum(m[name][key] for m in runs) / len(runs) for key in ("faithful_rate", "success_rate", "reward")]
+            cells.append(f"{means[0]:.0%} / {means[1]:.0%} / {means[2]:.1f}")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def summary_markdown(summary: dict) -> str:
     """The headline table of ``reports/summary.json``: per algorithm, curriculum and suite, success,
     faithful success (first: the headline measure), success and reward over seeds, the success of

@@ -20,7 +20,7 @@ from pipeline.config.params import ALGOS, PARAMS_FILE, Params, load_params
 from pipeline.evaluation.policies import ABLATIONS
 from pipeline.results.protocols import CONFIRMATION_SEEDS, confirmation_targets
 from pipeline.results.runs import CompareError, run_folders
-from pipeline.results.summaries import per_path_summary, zero_shot_summary
+from pipeline.results.summaries import paired_summary, per_path_summary, zero_shot_summary
 from pipeline.results.tables import (
     algorithms_table,
     averages_markdown,
@@ -28,6 +28,7 @@ from pipeline.results.tables import (
     encoders_markdown,
     headline_table,
     mean_rates_table,
+    paired_table,
     paper_tables,
     per_path_table,
     protocol_table,
@@ -226,6 +227,49 @@ def algorithms_confirmation_block(records: Records) -> str:
     return algorithms_table(summaries, algos, records.paper_curricula())
 
 
+def _algo_settings(run: dict) -> dict:
+    """The settings of the algorithm a ``dvc exp show`` run trained with, from its params."""
+    params = run["data"]["params"]["params.yaml"]["data"]
+    return {"algo": params["algo"], **params[params["algo"]]}
+
+
+def algorithms_budget_block(records: Records) -> str:
+    """What each algorithm of the comparison trained with, from the runs' params, and each other
+    algorithm's difference from SAC paired by seed and path."""
+    runs = [*records.read(CONFIRMATION_FILE), *records.read(ALGORITHMS_CONFIRMATION_FILE)]
+    budgets: dict[str, tuple[str, ...]] = {}
+    for run in runs:
+        settings = _algo_settings(run)
+        steps = " / ".join(f"{n:,}" for n in settings["steps"].values())
+        cells = (steps, str(settings["n_envs"]), str(settings["net_arch"]), settings.get("backend", "sb3"))
+        budgets.setdefault(settings["algo"], cells)
+        if budgets[settings["algo"]] != cells:
+            raise CompareError(f"the {settings['algo']} runs of the comparison trained with different settings")
+    curricula = " / ".join(records.params.curricula)
+    lines = [
+        f"| algorithm | env steps ({curricula}) | envs | network | backend |",
+        "|---|---:|---:|---|---|",
+        *(
+            f"| {algo.upper()} | " + " | ".join(cells) + " |"
+            for algo, cells in sorted(budgets.items(), key=lambda a: ALGOS.index(a[0]))
+        ),
+        "",
+        "The runs' records hold no wall time; the notes above give each run's minutes, on two CPUs.",
+    ]
+    sac = {int(folder.parent.name[4:]): folder for folder in records.run_folders(CONFIRMATION_RUNS).values()}
+    for algo, by_seed in sorted(records.algorithms_confirmation().items(), key=lambda a: ALGOS.index(a[0])):
+        seeds = [seed for seed in by_seed if seed in sac]
+        mine = {f"{algo.upper()} seed {seed}": by_seed[seed] for seed in seeds}
+        theirs = {f"SAC seed {seed}": sac[seed] for seed in seeds}
+        lines += [
+            "",
+            f"**{algo.upper()} against SAC**, {seeds_label(seeds)}:",
+            "",
+            paired_table(paired_summary(mine, theirs)),
+        ]
+    return "\n".join(lines)
+
+
 def algorithm_paper_block(algo: str) -> Callable[[Records], str]:
     """The paper suites path by path for one other algorithm, over its confirmation seeds."""
 
@@ -372,6 +416,7 @@ BLOCKS: tuple[Block, ...] = (
     Block(CONFIRMATION_PAGE, "confirmation-encoders", lambda r: encoders_markdown(r.read(CONFIRMATION_FILE))),
     Block(PAPER_PROTOCOL_PAGE, "paper-protocol", paper_protocol_block),
     Block(ALGORITHMS_CONFIRMATION_PAGE, "algorithms-confirmation", algorithms_confirmation_block),
+    Block(ALGORITHMS_CONFIRMATION_PAGE, "algorithms-confirmation-paired", algorithms_budget_block),
     *(
         Block(ALGORITHMS_CONFIRMATION_PAGE, f"algorithms-confirmation-paper-{algo}", algorithm_paper_block(algo))
         for algo in ALGOS

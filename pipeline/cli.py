@@ -409,6 +409,7 @@ def _compare(args: argparse.Namespace) -> int:
     from pipeline.config.params import load_params
     from pipeline.results.protocols import confirmation_targets
     from pipeline.results.runs import CompareError, exp_show_document, run_folders, select_runs
+    from pipeline.results.selection import select
     from pipeline.results.summaries import paired_summary, per_path_summary, summary_document, zero_shot_summary
     from pipeline.results.tables import (
         averages_markdown,
@@ -416,6 +417,7 @@ def _compare(args: argparse.Namespace) -> int:
         encoders_markdown,
         paired_table,
         per_path_markdown,
+        selection_table,
         summary_markdown,
         targets_markdown,
         zero_shot_table,
@@ -430,6 +432,19 @@ def _compare(args: argparse.Namespace) -> int:
             raise CompareError("--against pairs runs with those of --per-path: give both")
         if args.zero_shot and not args.per_path:
             raise CompareError("--zero-shot reads the runs' reports/eval folders: give them with --per-path")
+        if args.select:
+            if not args.default:
+                raise CompareError("--select needs --default NAME: which candidate is today's defaults")
+            candidates = {}
+            for given in args.select:
+                name, equals, pattern = given.partition("=")
+                if not equals or not name or not pattern:
+                    raise CompareError(f"--select {given!r}: give NAME=FOLDERS, such as ppo='runs/ppo/seed*/eval'")
+                candidates[name] = run_folders(pattern)
+                if not candidates[name]:
+                    raise CompareError(f"--select {given!r} names no folder")
+            print(selection_table(select(candidates, args.default)))
+            return 0
         if args.per_path:
             runs = {label: folder for pattern in args.per_path for label, folder in run_folders(pattern).items()}
             if not runs:
@@ -959,6 +974,14 @@ def main(argv: list[str] | None = None) -> int:
         help="with --per-path: other runs' reports/eval folders, the same seeds in the same order; per suite, the "
         "difference of the two sides paired by seed and path, with its 95%% interval",
     )
+    compare.add_argument(
+        "--select",
+        metavar="NAME=FOLDERS",
+        action="append",
+        help="round 2's selection rule (docs/evaluation.md): a candidate's runs' reports/eval folders (as "
+        "--per-path takes them, the development seeds in order); given again, another candidate",
+    )
+    compare.add_argument("--default", metavar="NAME", help="with --select: the candidate that is today's defaults")
     compare.add_argument("--summary", metavar="FILE", help="with --seeds or --per-path: also write the summary as JSON")
     compare.add_argument(
         "--targets",

@@ -1056,3 +1056,79 @@ def test_bench_save_records_the_machine_commit_and_command_beside_the_output(tmp
     block = bench_block("env")(Records(tmp_path))
     assert block.startswith(f"Run of commit `{record['commit'] or 'unknown'}` on {record['machine']}: `python -m")
     assert block.endswith("| plain | 7 |")
+
+
+# --- round 2's selection rule ----------------------------------------------------------------------
+
+
+def candidate_runs(base: Path, name: str, change=None, pair_accuracy: float | None = None, minutes=None) -> dict:
+    """Two development "seeds" of a candidate: copies of the reference run's evaluation (and encoder
+    measures) with ``change(curriculum, table)`` applied to each curriculum's paths.csv."""
+    runs = {}
+    for seed in (0, 1):
+        folder = base / name / f"seed{seed}" / "eval"
+        shutil.copytree(ROOT / "reports/eval", folder)
+        metrics = json.loads((ROOT / "reports/embeddings/metrics.json").read_text())
+        if pair_accuracy is not None:
+            metrics["pair_accuracy"] = pair_accuracy
+        (folder.parent / "embeddings").mkdir()
+        (folder.parent / "embeddings/metrics.json").write_text(json.dumps(metrics))
+        for curriculum in ("telugu", "multi", "generated"):
+            table = pd.read_csv(folder / curriculum / "paths.csv")
+            if change is not None:
+                table = change(curriculum, table)
+            table.to_csv(folder / curriculum / "paths.csv", index=False)
+            if minutes is not None:
+                (folder.parent / "agents" / curriculum).mkdir(parents=True)
+                (folder.parent / "agents" / curriculum / "agent.json").write_text(
+                    json.dumps({"wall_time_s": minutes * 60})
+                )
+        runs[f"{name} seed{seed}"] = folder
+    return runs
+
+
+def holdout_faithful(
+    shift: float, curriculum_wanted: str = "generated", suite_wanted: str = "holdout", spread: float = 0.0
+):
+    """A change raising one suite's faithful success by ``shift``, path by path ``+- spread`` in turn."""
+
+    def change(curriculum, table):
+        if curriculum == curriculum_wanted:
+            rows = table.suite == suite_wanted
+            turns = np.where(np.arange(rows.sum()) % 2 == 0, spread, -spread)
+            table.loc[rows, "faithful_rate"] = (table.loc[rows, "faithful_rate"] + shift + turns).clip(0, 1)
+        return table
+
+    return change
+
+
+def test_the_selection_rule_takes_the_best_eligible_candidate_and_the_faster_of_a_tie(tmp_path, capsys):
+    from pipeline.results.selection import select
+
+    candidates = {
+        "default": candidate_runs(tmp_path, "default"),
+        "better": candidate_runs(tmp_path, "better", holdout_faithful(0.25), minutes=60),
+        "as_good_faster": candidate_runs(tmp_path, "as_good_faster", holdout_faithful(0.2, spread=0.2), minutes=30),
+        "best_but_worse_on_paper": candidate_runs(
+            tmp_path,
+            "best_but_worse_on_paper",
+            lambda c, t: holdout_faithful(-1, "telugu", "unseen_telugu")(c, holdout_faithful(0.3)(c, t)),
+        ),
+        "best_but_weak_encoders": candidate_runs(tmp_path, "best_but_weak_encoders", holdout_faithful(0.3), 0.9),
+    }
+    selection = select(candidates, "default")
+    rows = selection["candidates"]
+    assert rows["best_but_worse_on_paper"]["reasons"] == ["worse than the default on telugu unseen_telugu -100%"]
+    assert rows["best_but_weak_encoders"]["reasons"] == ["encoders under 0.97 on a seed (0.900)"]
+    assert rows["better"]["eligible"] and rows["better"]["faithful"] > rows["as_good_faster"]["faithful"]
+    low, high = rows["as_good_faster"]["against_best"]
+    assert low < 0 < high  # the paired difference from the best holds zero: a tie
+    assert rows["as_good_faster"]["tied_with_best"] and not rows["default"].get("tied_with_best")
+    assert selection["chosen"] == "as_good_faster"  # ties with the best, and trained in half the time
+
+    patterns = [f"--select={name}={tmp_path / name}/seed*/eval" for name in candidates]
+    assert main(["compare", *patterns, "--default", "default"]) == 0
+    printed = capsys.readouterr().out
+    assert "Chosen: **as_good_faster**." in printed and "| 90 min |" in printed  # three trainings of 30 minutes a seed
+    assert main(["compare", *patterns]) == 2
+    assert "--select needs --default NAME" in capsys.readouterr().err

@@ -19,11 +19,12 @@ from pathlib import Path
 from pipeline.config.params import ALGOS, PARAMS_FILE, Params, load_params
 from pipeline.evaluation.policies import ABLATIONS
 from pipeline.results.protocols import CONFIRMATION_SEEDS, confirmation_targets
-from pipeline.results.runs import CompareError, run_folders
+from pipeline.results.runs import CompareError, kept_agents, run_folders
 from pipeline.results.summaries import paired_summary, per_path_summary, zero_shot_summary
 from pipeline.results.tables import (
     algorithms_table,
     averages_markdown,
+    budgets_table,
     checks_table,
     encoders_markdown,
     headline_table,
@@ -63,6 +64,10 @@ ADDED_LANGUAGE_PAGE = "docs/experiments/added-language.md"
 REWARD_READING_PAGE = "docs/experiments/reward-reading.md"
 REWARD_READING_RUNS = "reports/trials/reward_reading.files.json:"  # <reading>-s<seed>/, multi-<reading>-s0/
 READINGS = ("strict", "paper")
+SHIPPED_AGENTS = "models/shipped/{curriculum}/agent.json"  # the reference run's (seed 0) agents
+REFERENCE_EVAL = "reports/eval"  # the reference run's (seed 0) evaluation
+ROUND2_PPO_PAGE = "docs/experiments/round2-ppo.md"
+ROUND2_PPO_RUNS = "reports/trials/round2_ppo.files.json:seed*/eval"  # each seed's reports/eval, beside its agents/
 BENCH_FILE = "reports/bench/{what}.json"  # `python -m pipeline bench <what> --save`
 PERFORMANCE_PAGE = "docs/performance.md"
 
@@ -394,6 +399,32 @@ def reward_reading_means_block(records: Records) -> str:
     runs = reward_reading_runs(records, "telugu")
     columns = {reading: [m for (r, _), m in runs.items() if r == reading] for reading in READINGS}
     return mean_rates_table(columns, REWARD_READING_SUITES["telugu"])
+
+
+def reference_agents(records: Records) -> dict[str, dict]:
+    return {c: records.read(SHIPPED_AGENTS.format(curriculum=c)) for c in records.params.curricula}
+
+
+def development_budget_block(runs_pattern: str, label: str) -> Callable[[Records], str]:
+    """A development trial's agents beside the reference run's: steps, envs, network, wall time."""
+
+    def make(records: Records) -> str:
+        runs = records.run_folders(runs_pattern).values()
+        trial = {f"{label}, {folder.parent.name}": kept_agents(folder) for folder in runs}
+        return budgets_table({**trial, "SAC, seed0 (the reference run)": reference_agents(records)})
+
+    return make
+
+
+def development_paired_block(runs_pattern: str) -> Callable[[Records], str]:
+    """A development trial's seed 0 against the reference run (seed 0, today's defaults), paired by path."""
+
+    def make(records: Records) -> str:
+        runs = records.run_folders(runs_pattern)
+        seed0 = {label: folder for label, folder in runs.items() if folder.parent.name == "seed0"}
+        return paired_table(paired_summary(seed0, {REFERENCE_EVAL: records.root / REFERENCE_EVAL}))
+
+    return make
 
 
 @dataclass(frozen=True)

@@ -284,6 +284,13 @@ def unpack_folder(bundle: Path, into: Path) -> Path:
     return Path(into)
 
 
+def kept_agents(eval_folder: Path) -> dict[str, dict]:
+    """Curriculum -> the agent record (``agent.json``: settings, steps, wall time, machine) a run keeps
+    beside its evaluation folder as ``agents/<curriculum>/agent.json``; empty where it keeps none."""
+    files = sorted((Path(eval_folder).parent / "agents").glob("*/agent.json"))
+    return {f.parent.name: json.loads(f.read_text(encoding="utf-8")) for f in files}
+
+
 def run_folders(pattern: str, root: Path = Path()) -> dict[str, Path]:
     """The folders ``pattern`` (relative to ``root``) names, by label (the folder as named here): a
     folder, a glob of folders (``reports/confirmation/seed*/eval``), or ``BUNDLE:INNER``, folders inside
@@ -299,6 +306,9 @@ def run_folders(pattern: str, root: Path = Path()) -> dict[str, Path]:
         found = sorted(inside.glob(inner), key=_seed_order) if inner else [inside]
         return {f"{name}{BUNDLE_SUFFIX}:{f.relative_to(inside).as_posix()}": f for f in found if f.is_dir()}
     if any(c in pattern for c in "*?["):
+        if Path(pattern).is_absolute():  # Path.glob takes relative patterns: glob from the filesystem's root
+            found = sorted(Path(Path(pattern).anchor).glob(pattern.lstrip("/")), key=_seed_order)
+            return {f.as_posix(): f for f in found if f.is_dir()}
         found = sorted(Path(root).glob(pattern), key=_seed_order)
         return {f.relative_to(root).as_posix(): f for f in found if f.is_dir()}
     return {pattern: Path(root) / pattern}

@@ -164,6 +164,49 @@ def mean_rates_table(columns: Mapping[str, Sequence[Mapping]], suites: Sequence[
     return "\n".join(lines)
 
 
+def budgets_table(agents: Mapping[str, Mapping[str, Mapping]]) -> str:
+    """What each run's agents trained with and how long it took, from their records (``agent.json``):
+    run label -> curriculum -> record."""
+    lines = [
+        "| run | curriculum | algorithm | env steps | envs | network | training wall time | env steps/s | machine |",
+        "|---|---|---|---:|---:|---|---:|---:|---|",
+    ]
+    for label, by_curriculum in agents.items():
+        for curriculum, record in by_curriculum.items():
+            settings = record["settings"]
+            cells = [label, curriculum, f"{record['algo'].upper()} ({settings.get('backend', 'sb3')})"]
+            cells += [f"{record['steps']:,}", str(settings["n_envs"]), str(settings["net_arch"])]
+            cells += [f"{record['wall_time_s'] / 60:.1f} min", f"{record['env_steps_per_s']:.0f}", record["machine"]]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def selection_table(selection: dict) -> str:
+    """:func:`pipeline.results.selection.select` as Markdown: a row a candidate, then the one chosen."""
+    lines = [
+        f"| candidate | {selection['chosen_on']}: faithful | per seed | paired against the best | encoders, worst "
+        "| training wall time a seed | eligible |",
+        "|---|---:|---|---:|---:|---:|---|",
+    ]
+    for name, row in selection["candidates"].items():
+        against = row.get("against_best")
+        cells = [
+            name + (" (default)" if name == selection["default"] else ""),
+            _value_cell(row["faithful"], row["faithful_ci95"], ".0%"),
+            ", ".join(f"{v:.0%}" for v in row["per_seed"]),
+            "–"
+            if against is None
+            else f"[{against[0]:+.0%}, {against[1]:+.0%}]" + (" (tie)" if row.get("tied_with_best") else ""),
+            "–" if row["encoders_min"] is None else f"{row['encoders_min']:.3f}",
+            "–" if row["training_minutes"] is None else f"{row['training_minutes']:.0f} min",
+            "yes" if row["eligible"] else "no: " + "; ".join(row["reasons"]),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    chosen = selection["chosen"]
+    lines += ["", f"Chosen: **{chosen}**." if chosen else "Chosen: none (no candidate is eligible)."]
+    return "\n".join(lines)
+
+
 def summary_markdown(summary: dict) -> str:
     """The headline table of ``reports/summary.json``: per algorithm, curriculum and suite, success,
     faithful success (first: the headline measure), success and reward over seeds, the success of

@@ -66,6 +66,8 @@ REWARD_READING_RUNS = "reports/trials/reward_reading.files.json:"  # <reading>-s
 READINGS = ("strict", "paper")
 SHIPPED_AGENTS = "models/shipped/{curriculum}/agent.json"  # the reference run's (seed 0) agents
 REFERENCE_EVAL = "reports/eval"  # the reference run's (seed 0) evaluation
+ENCODER_MARGIN_PAGE = "docs/experiments/encoder-margin.md"
+ENCODER_MARGIN_RUNS = "reports/trials/encoder_margin.files.json:"  # seed<N>_margin<M>.{embeddings,training}.json
 ROUND2_PPO_PAGE = "docs/experiments/round2-ppo.md"
 ROUND2_PPO_RUNS = "reports/trials/round2_ppo.files.json:seed*/eval"  # each seed's reports/eval, beside its agents/
 BENCH_FILE = "reports/bench/{what}.json"  # `python -m pipeline bench <what> --save`
@@ -401,6 +403,34 @@ def reward_reading_means_block(records: Records) -> str:
     return mean_rates_table(columns, REWARD_READING_SUITES["telugu"])
 
 
+def encoder_margin_block(records: Records) -> str:
+    """The encoder-margin trial's test pairs per margin and seed, from each run's embedding report and
+    training record."""
+    (root,) = records.run_folders(ENCODER_MARGIN_RUNS).values()
+    runs = []
+    for file in root.glob("seed*_margin*.embeddings.json"):
+        seed, margin = file.name.removesuffix(".embeddings.json").removeprefix("seed").split("_margin")
+        runs.append((-float(margin), int(seed), margin, file))
+    lines = [
+        "| margin | seed | pair accuracy | pair ROC AUC | retrieval top-1, worst language | cross-language agreement "
+        "| epochs (best) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for _, seed, margin, file in sorted(runs):
+        shown = json.loads(file.read_text(encoding="utf-8"))
+        training = json.loads(
+            file.with_name(file.name.replace(".embeddings.", ".training.")).read_text(encoding="utf-8")
+        )
+        cells = [margin, str(seed)]
+        cells += [
+            f"{shown[k]:.3f}"
+            for k in ("pair_accuracy", "pair_roc_auc", "retrieval_top1_min", "cross_language_agreement")
+        ]
+        cells.append(f"{training['epochs_run']} ({training['best_epoch']})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def reference_agents(records: Records) -> dict[str, dict]:
     return {c: records.read(SHIPPED_AGENTS.format(curriculum=c)) for c in records.params.curricula}
 
@@ -472,6 +502,7 @@ BLOCKS: tuple[Block, ...] = (
     Block(REWARD_READING_PAGE, "reward-reading-telugu", reward_reading_block("telugu")),
     Block(REWARD_READING_PAGE, "reward-reading-telugu-means", reward_reading_means_block),
     Block(REWARD_READING_PAGE, "reward-reading-multi", reward_reading_block("multi")),
+    Block(ENCODER_MARGIN_PAGE, "encoder-margin", encoder_margin_block),
 )
 
 

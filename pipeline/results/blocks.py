@@ -66,6 +66,13 @@ REWARD_READING_RUNS = "reports/trials/reward_reading.files.json:"  # <reading>-s
 READINGS = ("strict", "paper")
 SHIPPED_AGENTS = "models/shipped/{curriculum}/agent.json"  # the reference run's (seed 0) agents
 REFERENCE_EVAL = "reports/eval"  # the reference run's (seed 0) evaluation
+SAME_START_PAGE = "docs/experiments/same-start.md"
+SAME_START_RECORD = "reports/trials/same_start.files.json:"  # reference_agents.md: the commands and their output
+SAME_START_KINDS = {  # the command's rows -> the page's columns
+    "first targets differ": "pairs, first targets differ: parted (median step)",
+    "same first target, routes differ later": "same first target, routes differ later",
+    "same route, other words": "same route, other languages",
+}
 ENCODER_MARGIN_PAGE = "docs/experiments/encoder-margin.md"
 ENCODER_MARGIN_RUNS = "reports/trials/encoder_margin.files.json:"  # seed<N>_margin<M>.{embeddings,training}.json
 ROUND2_PPO_PAGE = "docs/experiments/round2-ppo.md"
@@ -403,6 +410,27 @@ def reward_reading_means_block(records: Records) -> str:
     return mean_rates_table(columns, REWARD_READING_SUITES["telugu"])
 
 
+def same_start_block(records: Records) -> str:
+    """The same-start measurement's table, from what its three ``guided-lander same-start`` commands
+    printed (the record keeps each command and its output)."""
+    (root,) = records.run_folders(SAME_START_RECORD).values()
+    text = (root / "reference_agents.md").read_text(encoding="utf-8")
+    lines = [
+        "| agent | suite | episodes per path | " + " | ".join(SAME_START_KINDS.values()) + " |",
+        "|---|---|---:|---|---|---|",
+    ]
+    for run in text.split("$ guided-lander same-start ")[1:]:
+        options = dict(re.findall(r"--(\w+) (\S+)", run.splitlines()[0]))
+        found = {}
+        for row in re.findall(r"^\| (.+?) \| (\d+) \| (.+?) \| (.+?) \|$", run, re.M):
+            kind, pairs, parted, step = row
+            found[kind] = f"{parted} of {pairs}" + ("" if step == "-" else f" ({step})")
+        cells = [options["curriculum"], options["suite"], options["episodes"]]
+        cells += [found.get(kind, "–") for kind in SAME_START_KINDS]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def encoder_margin_block(records: Records) -> str:
     """The encoder-margin trial's test pairs per margin and seed, from each run's embedding report and
     training record."""
@@ -503,6 +531,7 @@ BLOCKS: tuple[Block, ...] = (
     Block(REWARD_READING_PAGE, "reward-reading-telugu-means", reward_reading_means_block),
     Block(REWARD_READING_PAGE, "reward-reading-multi", reward_reading_block("multi")),
     Block(ENCODER_MARGIN_PAGE, "encoder-margin", encoder_margin_block),
+    Block(SAME_START_PAGE, "same-start", same_start_block),
 )
 
 

@@ -532,6 +532,9 @@ BLOCKS: tuple[Block, ...] = (
     Block(REWARD_READING_PAGE, "reward-reading-multi", reward_reading_block("multi")),
     Block(ENCODER_MARGIN_PAGE, "encoder-margin", encoder_margin_block),
     Block(SAME_START_PAGE, "same-start", same_start_block),
+    Block(ROUND2_PPO_PAGE, "round2-ppo-budget", development_budget_block(ROUND2_PPO_RUNS, "PPO")),
+    Block(ROUND2_PPO_PAGE, "round2-ppo", lambda r: per_path_table(per_path_summary(r.run_folders(ROUND2_PPO_RUNS)))),
+    Block(ROUND2_PPO_PAGE, "round2-ppo-paired", development_paired_block(ROUND2_PPO_RUNS)),
 )
 
 

@@ -234,23 +234,27 @@ def run_sweep(settings: SweepSettings, root: Path, task: Callable[[TaskSpec], di
     for name in already & set(states):
         states[name].state = "pushed earlier"
     todo = [e for e in experiments if e.name not in already]
-    count = f"{len(experiments)} experiment{'s' * (len(experiments) != 1)}"
     out(
-        f"sweep: {count} of commit {remotes.commit[:7]}, {len(experiments) - len(todo)} pushed earlier; "
-        f"git remote {remotes.git_url}, DVC remote {remotes.dvc_remote} ({remotes.dvc_url})"
+        f"sweep: {_experiments(len(experiments))} of commit {remotes.commit[:7]}, "
+        f"{len(experiments) - len(todo)} pushed earlier; git remote {remotes.git_url}, "
+        f"DVC remote {remotes.dvc_remote} ({remotes.dvc_url})"
     )
     if todo:
         run_tasks(settings, remotes, todo, states, task, out)
     pushed = [e.name for e in experiments if states[e.name].state in ("pushed", "pushed earlier")]
     if pushed:
         _command(_dvc("exp", "pull", "-r", remotes.dvc_remote, settings.git_remote, *pushed), root, "dvc exp pull")
-        out(f"sweep: pulled {len(pushed)} experiments: `dvc exp show` lists them")
+        out(f"sweep: pulled {_experiments(len(pushed))}: `dvc exp show` lists them")
         _write_comparison(settings, pushed, out)
     rows = [states[e.name].row() for e in experiments]
     out(summary_markdown(rows))
     if settings.summary:
         Path(settings.summary).write_text(json.dumps(rows, indent=2) + "\n", encoding="utf-8")
     return 0 if all(row["state"].startswith("pushed") for row in rows) else 1
+
+
+def _experiments(count: int) -> str:
+    return f"{count} experiment{'s' * (count != 1)}"
 
 
 def run_tasks(settings, remotes: Remotes, todo: list[Experiment], states: dict, task, out) -> None:

@@ -22,7 +22,6 @@ import json
 import logging
 import os
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -32,7 +31,7 @@ from pathlib import Path
 import yaml
 
 from pipeline.cluster.grid import Experiment, check_experiments, grid
-from pipeline.cluster.task import TaskFailed, TaskSpec, pushed_experiments, run_experiment
+from pipeline.cluster.task import TaskFailed, TaskSpec, dvc_command, git_env, pushed_experiments, run_experiment
 from pipeline.config.params import PARAMS_FILE
 from pipeline.core.errors import PipelineError
 
@@ -96,14 +95,10 @@ class Board:
 
 
 def _command(args: list[str], cwd: Path, what: str) -> str:
-    done = subprocess.run(args, cwd=cwd, capture_output=True, text=True, env={**os.environ, "GIT_TERMINAL_PROMPT": "0"})
+    done = subprocess.run(args, cwd=cwd, capture_output=True, text=True, env=git_env())
     if done.returncode != 0:
         raise SweepError(f"{what}: `{' '.join(args)}` failed: {(done.stderr or done.stdout).strip()}")
     return done.stdout
-
-
-def _dvc(*args: str) -> list[str]:
-    return [sys.executable, "-m", "dvc", *args]
 
 
 def find_remotes(root: Path, git_remote: str, dvc_remote: str | None) -> Remotes:
@@ -159,7 +154,7 @@ def check_targets(root: Path, targets: Sequence[str]) -> None:
     """Every target a stage of ``dvc.yaml`` (``evaluate@telugu`` as DVC names it), or a refusal naming them."""
     if not targets:
         return
-    stages = _command(_dvc("stage", "list", "--name-only"), root, "the stages").split()
+    stages = _command(dvc_command("stage", "list", "--name-only"), root, "the stages").split()
     unknown = [target for target in targets if target not in stages]
     if unknown:
         raise SweepError(f"no stage {', '.join(map(repr, unknown))} in dvc.yaml; its stages: {', '.join(stages)}")
@@ -243,7 +238,9 @@ def run_sweep(settings: SweepSettings, root: Path, task: Callable[[TaskSpec], di
         run_tasks(settings, remotes, todo, states, task, out)
     pushed = [e.name for e in experiments if states[e.name].state in ("pushed", "pushed earlier")]
     if pushed:
-        _command(_dvc("exp", "pull", "-r", remotes.dvc_remote, settings.git_remote, *pushed), root, "dvc exp pull")
+        _command(
+            dvc_command("exp", "pull", "-r", remotes.dvc_remote, settings.git_remote, *pushed), root, "dvc exp pull"
+        )
         out(f"sweep: pulled {_experiments(len(pushed))}: `dvc exp show` lists them")
         _write_comparison(settings, pushed, out)
     rows = [states[e.name].row() for e in experiments]

@@ -69,15 +69,20 @@ def pushed_experiments(git_url: str, commit: str) -> set[str]:
     """The names of the experiments of ``commit`` that the git remote holds (``git ls-remote``)."""
     prefix = experiment_ref_prefix(commit)
     done = subprocess.run(
-        ["git", "ls-remote", git_url, f"{prefix}*"], capture_output=True, text=True, env=_git_env(), check=False
+        ["git", "ls-remote", git_url, f"{prefix}*"], capture_output=True, text=True, env=git_env(), check=False
     )
     if done.returncode != 0:
         raise PipelineError(f"cannot read the git remote {git_url}: {done.stderr.strip()}")
     return {line.split("\t", 1)[1].removeprefix(prefix) for line in done.stdout.splitlines() if "\t" in line}
 
 
-def _git_env() -> dict[str, str]:
+def git_env() -> dict[str, str]:
     return {**os.environ, "GIT_TERMINAL_PROMPT": "0"}  # a remote that asks for a password fails instead of waiting
+
+
+def dvc_command(*args: str) -> list[str]:
+    """``dvc ARGS`` with this interpreter's DVC, whatever is on PATH."""
+    return [sys.executable, "-m", "dvc", *args]
 
 
 def _report(board, method: str, *args) -> None:
@@ -173,7 +178,7 @@ def run_experiment(spec: TaskSpec) -> dict:
 
         reader = ProgressReader(spec, log)
         env = {
-            **_git_env(),
+            **git_env(),
             # Stage commands call `python`: this worker's interpreter, whose environment has the project.
             "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
             "DVC_NO_ANALYTICS": "1",
@@ -186,18 +191,19 @@ def run_experiment(spec: TaskSpec) -> dict:
         for key, value in (("user.name", "guided-lander sweep"), ("user.email", "sweep@guided-lander.invalid")):
             if subprocess.run(["git", "config", key], cwd=clone, capture_output=True, check=False).returncode:
                 subprocess.run(["git", "config", key, value], cwd=clone, check=True)
-        dvc = [sys.executable, "-m", "dvc"]
         _run(
-            [*dvc, "remote", "add", "--local", "--force", spec.dvc_remote, spec.dvc_remote_url],
+            dvc_command("remote", "add", "--local", "--force", spec.dvc_remote, spec.dvc_remote_url),
             clone,
             env,
             reader,
             "dvc remote add",
         )
         overrides = [word for override in spec.overrides for word in ("-S", override)]
-        _run([*dvc, "exp", "run", "-n", spec.name, *overrides, *spec.targets], clone, env, reader, "dvc exp run")
+        _run(dvc_command("exp", "run", "-n", spec.name, *overrides, *spec.targets), clone, env, reader, "dvc exp run")
         _report(spec.board, "update", spec.name, "running", "pushing")
-        _run([*dvc, "exp", "push", "-r", spec.dvc_remote, GIT_REMOTE, spec.name], clone, env, reader, "dvc exp push")
+        _run(
+            dvc_command("exp", "push", "-r", spec.dvc_remote, GIT_REMOTE, spec.name), clone, env, reader, "dvc exp push"
+        )
         log.write(b"=== pushed\n")
     shutil.rmtree(clone, ignore_errors=True)
     return {**result, "state": "pushed", "wall_s": round(time.monotonic() - started, 1), "log": str(log_file)}

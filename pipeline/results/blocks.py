@@ -119,6 +119,11 @@ class Records:
         ``pattern`` names (:func:`pipeline.results.runs.run_folders`), by seed."""
         return run_folders(pattern, self.root)
 
+    def bundle(self, pattern: str) -> Path:
+        """The one folder ``pattern`` names, a bundle unpacked (``reports/trials/<trial>.files.json:``)."""
+        (folder,) = self.run_folders(pattern).values()
+        return folder
+
     @cached_property
     def confirmation(self) -> dict:
         return per_path_summary(self.run_folders(CONFIRMATION_RUNS))
@@ -127,8 +132,14 @@ class Records:
         """Algorithm -> seed -> that run's reports/eval folder."""
         by_algo: dict[str, dict[int, Path]] = {}
         for folder in self.run_folders(ALGORITHMS_CONFIRMATION_RUNS).values():
-            by_algo.setdefault(folder.parent.parent.name, {})[int(folder.parent.name[4:])] = folder
-        return {algo: dict(sorted(runs.items())) for algo, runs in sorted(by_algo.items())}
+            by_algo.setdefault(folder.parent.parent.name, {})[run_seed(folder)] = folder
+        ordered = sorted(by_algo.items(), key=lambda item: ALGOS.index(item[0]))  # the registry's order
+        return {algo: dict(sorted(runs.items())) for algo, runs in ordered}
+
+
+def run_seed(eval_folder: Path) -> int:
+    """The seed of a run kept as ``.../seed<N>/eval``."""
+    return int(eval_folder.parent.name.removeprefix("seed"))
 
 
 def seeds_label(seeds: Iterable[int]) -> str:
@@ -231,10 +242,10 @@ def readme_paper_protocol_block(records: Records) -> str:
 
 def algorithms_confirmation_block(records: Records) -> str:
     """The other algorithms beside SAC over their confirmation seeds (the same frames, pairs and paths)."""
-    sac_seeds = [int(folder.parent.name[4:]) for folder in records.run_folders(CONFIRMATION_RUNS).values()]
+    sac_seeds = [run_seed(folder) for folder in records.run_folders(CONFIRMATION_RUNS).values()]
     everyone = f"SAC, {seeds_label(sac_seeds)}"
     summaries, algos = {everyone: records.confirmation}, {everyone: "sac"}
-    for algo, runs in sorted(records.algorithms_confirmation().items(), key=lambda a: ALGOS.index(a[0])):
+    for algo, runs in records.algorithms_confirmation().items():
         label = f"{algo.upper()}, {seeds_label(runs)}"
         summaries[label] = per_path_summary({f"seed{seed}": folder for seed, folder in runs.items()})
         algos[label] = algo
@@ -270,8 +281,8 @@ def algorithms_budget_block(records: Records) -> str:
         "",
         "The runs' records hold no wall time; the notes above give each run's minutes, on two CPUs.",
     ]
-    sac = {int(folder.parent.name[4:]): folder for folder in records.run_folders(CONFIRMATION_RUNS).values()}
-    for algo, by_seed in sorted(records.algorithms_confirmation().items(), key=lambda a: ALGOS.index(a[0])):
+    sac = {run_seed(folder): folder for folder in records.run_folders(CONFIRMATION_RUNS).values()}
+    for algo, by_seed in records.algorithms_confirmation().items():
         seeds = [seed for seed in by_seed if seed in sac]
         mine = {f"{algo.upper()} seed {seed}": by_seed[seed] for seed in seeds}
         theirs = {f"SAC seed {seed}": sac[seed] for seed in seeds}
@@ -376,7 +387,7 @@ def bench_block(what: str) -> Callable[[Records], str]:
 def reward_reading_runs(records: Records, curriculum: str) -> dict[tuple[str, int], dict]:
     """(reading, seed) -> the agent's evaluation metrics, for the reward-reading trial's Telugu or
     multi agents (the trial's own evaluation, ``agent_metrics.json`` of each run's folder)."""
-    (root,) = records.run_folders(REWARD_READING_RUNS).values()
+    root = records.bundle(REWARD_READING_RUNS)
     prefix = "" if curriculum == "telugu" else f"{curriculum}-"
     found = {}
     for reading in READINGS:
@@ -413,7 +424,7 @@ def reward_reading_means_block(records: Records) -> str:
 def same_start_block(records: Records) -> str:
     """The same-start measurement's table, from what its three ``guided-lander same-start`` commands
     printed (the record keeps each command and its output)."""
-    (root,) = records.run_folders(SAME_START_RECORD).values()
+    root = records.bundle(SAME_START_RECORD)
     text = (root / "reference_agents.md").read_text(encoding="utf-8")
     lines = [
         "| agent | suite | episodes per path | " + " | ".join(SAME_START_KINDS.values()) + " |",
@@ -434,7 +445,7 @@ def same_start_block(records: Records) -> str:
 def encoder_margin_block(records: Records) -> str:
     """The encoder-margin trial's test pairs per margin and seed, from each run's embedding report and
     training record."""
-    (root,) = records.run_folders(ENCODER_MARGIN_RUNS).values()
+    root = records.bundle(ENCODER_MARGIN_RUNS)
     runs = []
     for file in root.glob("seed*_margin*.embeddings.json"):
         seed, margin = file.name.removesuffix(".embeddings.json").removeprefix("seed").split("_margin")

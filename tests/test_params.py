@@ -83,6 +83,17 @@ def test_the_default_params_are_valid():
             {"curricula": {"telugu": {"languages": ["te"], "generate": {"min_waypoints": 2, "max_waypoints": 4}}}},
             r"'curricula.telugu.generate.min_waypoints' must be an integer in \[3, 8\]",
         ),
+        (
+            {
+                "curricula": {
+                    "telugu": {
+                        "languages": ["te"],
+                        "generate": {"min_waypoints": 3, "max_waypoints": 8, "bottom_sides_weight": 0},
+                    }
+                }
+            },
+            r"'curricula.telugu.generate.bottom_sides_weight' must be a number in \[0.1, 10.0\], not 0",
+        ),
     ],
 )
 def test_invalid_params_name_the_key_and_the_allowed_values(default_params_document, overrides, message):

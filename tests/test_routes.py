@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from pipeline.grid.regions import REGIONS
+from pipeline.grid.regions import REGIONS, grid_position
 from pipeline.grid.routes import (
     RouteGenerator,
     draw_routes,
@@ -75,3 +75,30 @@ def test_a_generator_with_every_route_excluded_says_so():
     generator = RouteGenerator(excluded=frozenset({only}), regions=only, min_waypoints=3, max_waypoints=3)
     with pytest.raises(ValueError, match="every route the generator can draw is excluded"):
         generator.draw(rng)
+
+
+def test_a_weight_on_the_bottom_sides_sends_more_routes_through_them():
+    from pipeline.grid.regions import BOTTOM_SIDES
+
+    def share_through_sides(weight: float) -> float:
+        rng = np.random.default_rng(0)
+        routes = [random_route(rng, bottom_sides_weight=weight) for _ in range(2000)]
+        assert all(route_problem(route) is None for route in routes)
+        return np.mean([any(region in BOTTOM_SIDES for region in route) for route in routes])
+
+    uniform, weighted, shunned = share_through_sides(1.0), share_through_sides(3.0), share_through_sides(0.1)
+    assert shunned < uniform - 0.2 and weighted > uniform + 0.15
+    # weight 1 is the uniform walk, draw for draw: one integer a step
+    rng, again = np.random.default_rng(5), np.random.default_rng(5)
+    route = random_route(rng, bottom_sides_weight=1.0)
+    length = int(again.integers(3, 9))
+    walk = ["top center"]
+    for position in range(1, length - 1):
+        options = [
+            r
+            for r in neighbours(walk[-1])
+            if r != "bottom center"
+            and max(abs(a - b) for a, b in zip(grid_position(r), (2, 1))) <= length - 1 - position
+        ]
+        walk.append(options[int(again.integers(len(options)))])
+    assert route == (*walk, "bottom center")

@@ -262,6 +262,9 @@ class GenerateParams(_Recorded):
     min_waypoints: int = limits(MIN_WAYPOINTS, MAX_WAYPOINTS)
     max_waypoints: int = limits(MIN_WAYPOINTS, MAX_WAYPOINTS)
     """Route length, the start and the landing included (``pipeline.grid.routes``: 3 to 8)."""
+    bottom_sides_weight: float = limits(0.1, 10.0, default=1.0)
+    """Weight of bottom left and bottom right, against 1 for any other region, at each step of the
+    random walk that draws a route (``pipeline.grid.routes.random_route``); 1: uniform."""
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,7 @@ def route_generator(settings: GenerateParams, holdout: HoldoutParams) -> RouteGe
         excluded=evaluation_routes(holdout),
         min_waypoints=settings.min_waypoints,
         max_waypoints=settings.max_waypoints,
+        bottom_sides_weight=settings.bottom_sides_weight,
     )
 
 

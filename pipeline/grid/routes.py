@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.grid.regions import GOAL_REGION, REGIONS, START_REGION, grid_position
+from pipeline.grid.regions import BOTTOM_SIDES, GOAL_REGION, REGIONS, START_REGION, grid_position
 
 Route = tuple[str, ...]
 
@@ -77,10 +77,13 @@ def random_route(
     min_waypoints: int = MIN_WAYPOINTS,
     max_waypoints: int = MAX_WAYPOINTS,
     regions: Sequence[str] = REGIONS,
+    bottom_sides_weight: float = 1.0,
 ) -> Route:
     """A valid route of ``min_waypoints`` to ``max_waypoints`` waypoints (the count drawn uniformly),
     through ``regions`` only: a random walk over neighbours that can still reach bottom center in
-    the waypoints left. Bottom center is only ever the final waypoint (the pad is there)."""
+    the waypoints left. Bottom center is only ever the final waypoint (the pad is there). Each step
+    picks among its options uniformly, bottom left and bottom right weighted ``bottom_sides_weight``
+    against 1 for the others (1: uniform; the draws as before, number for number)."""
     if not MIN_WAYPOINTS <= min_waypoints <= max_waypoints <= MAX_WAYPOINTS:
         raise ValueError(f"waypoints must satisfy {MIN_WAYPOINTS} <= min <= max <= {MAX_WAYPOINTS}")
     allowed = set(regions) - {GOAL_REGION}
@@ -91,7 +94,11 @@ def random_route(
         options = [r for r in neighbours(route[-1]) if r in allowed and _legs_to_goal(r) <= left]
         if not options:  # only with few regions allowed
             raise ValueError(f"no valid route of {length} waypoints through {', '.join(regions)}")
-        route.append(options[int(rng.integers(len(options)))])
+        if bottom_sides_weight == 1.0:
+            route.append(options[int(rng.integers(len(options)))])
+        else:
+            weights = np.array([bottom_sides_weight if r in BOTTOM_SIDES else 1.0 for r in options])
+            route.append(options[int(rng.choice(len(options), p=weights / weights.sum()))])
     route.append(GOAL_REGION)
     return tuple(route)
 
@@ -137,10 +144,11 @@ class RouteGenerator:
     regions: tuple[str, ...] = REGIONS
     min_waypoints: int = MIN_WAYPOINTS
     max_waypoints: int = MAX_WAYPOINTS
+    bottom_sides_weight: float = 1.0
 
     def draw(self, rng: np.random.Generator) -> Route:
         for _ in range(10_000):
-            route = random_route(rng, self.min_waypoints, self.max_waypoints, self.regions)
+            route = random_route(rng, self.min_waypoints, self.max_waypoints, self.regions, self.bottom_sides_weight)
             if route not in self.excluded:
                 return route
         raise ValueError("every route the generator can draw is excluded")

@@ -391,7 +391,10 @@ def train(curriculum: str, progress=None) -> Path:
         **({"away_start": away_start} if away_start else {}),
         **({"pilot_warmup": asdict(warmup)} if warmup else {}),
         **({"pilot_cloning": asdict(cloning)} if cloning else {}),
-        "generated": asdict(course.generate) if generator else None,
+        # the walk's weight recorded only when not uniform, as above (the record of a uniform walk stays as it was)
+        "generated": {k: v for k, v in asdict(course.generate).items() if (k, v) != ("bottom_sides_weight", 1.0)}
+        if generator
+        else None,
         # workers recorded only when more than 1, as above (a run with other workers is another run);
         # the hyperparameters as this curriculum trains with them (its ``per_curriculum`` resolved).
         "settings": json.loads(json.dumps({k: v for k, v in asdict(settings).items() if (k, v) not in UNRECORDED})),

@@ -98,7 +98,7 @@ def test_a_weight_on_the_bottom_sides_sends_more_routes_through_them():
             r
             for r in neighbours(walk[-1])
             if r != "bottom center"
-            and max(abs(a - b) for a, b in zip(grid_position(r), (2, 1))) <= length - 1 - position
+            and max(abs(a - b) for a, b in zip(grid_position(r), (2, 1), strict=True)) <= length - 1 - position
         ]
         walk.append(options[int(again.integers(len(options)))])
     assert route == (*walk, "bottom center")

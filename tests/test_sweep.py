@@ -90,11 +90,26 @@ def test_every_experiments_params_are_checked_before_any_task(default_params_doc
 
 
 def test_overrides_are_applied_as_dvc_exp_run_applies_them(default_params_document):
-    applied = apply_overrides(default_params_document, ["seed=7", "sac.net_arch=[64, 64]", "ppo.per_curriculum.x=1"])
+    applied = apply_overrides(
+        default_params_document,
+        ["seed=7", "sac.net_arch=[64, 64]", "+ppo.per_curriculum.x=1", "++ddpg.n_envs=2", "++ddpg.y=3"],
+    )
     assert (
         applied["seed"] == 7 and applied["sac"]["net_arch"] == [64, 64] and applied["ppo"]["per_curriculum"]["x"] == 1
     )
+    assert applied["ddpg"]["n_envs"] == 2 and applied["ddpg"]["y"] == 3
     assert default_params_document["seed"] == 0  # the document given is left as it was
+    # dvc exp run refuses a new key without '+', and '+' on a key that is there: so does the sweep, before any task
+    with pytest.raises(
+        ParamsError, match=r"params.yaml has no curricula.generated.generate.weight; -S \+KEY=VALUE adds"
+    ):
+        apply_overrides(default_params_document, ["curricula.generated.generate.weight=3"])
+    with pytest.raises(ParamsError, match=r"params.yaml has no ppo.per_curriculum; -S \+KEY"):
+        apply_overrides(default_params_document, ["ppo.per_curriculum.x=1"])
+    with pytest.raises(ParamsError, match=r"has seed already; -S seed=... overrides it"):
+        apply_overrides(default_params_document, ["+seed=1"])
+    with pytest.raises(ParamsError, match="names seed twice"):
+        grid(["seed=1,2", "++seed=3"])
 
 
 def test_the_progress_reader_finds_the_stage_and_the_bars_steps_per_second(tmp_path):

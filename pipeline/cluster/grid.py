@@ -29,6 +29,7 @@ RANGE = re.compile(r"^range\(\s*(-?\d+)\s*,\s*(-?\d+)\s*(?:,\s*(-?\d+)\s*)?\)$")
 NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._]+")  # what a git ref name (an experiment's name) keeps as it is
 PREFIX = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")
 MAX_NAME = 80  # characters of an experiment's name before its digest
+ADD_HINT = "-S +KEY=VALUE adds a key, as dvc exp run -S does (Hydra's override grammar)"
 
 
 @dataclass(frozen=True)
@@ -90,7 +91,8 @@ def grid(overrides: Sequence[str], targets: Sequence[str] = (), prefix: str = "s
         )
     axes = [axis(override) for override in overrides]
     keys = [key for key, _ in axes]
-    repeated = sorted({key for key in keys if keys.count(key) > 1})
+    paths = [key.lstrip("+") for key in keys]
+    repeated = sorted({path for path in paths if paths.count(path) > 1})
     if repeated:
         raise ParamsError(f"-S names {', '.join(repeated)} twice: give one -S KEY=V1,V2,... a key")
     varying = {key for key, values in axes if len(values) > 1}
@@ -109,16 +111,26 @@ def grid(overrides: Sequence[str], targets: Sequence[str] = (), prefix: str = "s
 
 def apply_overrides(document: Mapping[str, Any], overrides: Sequence[str]) -> dict:
     """``document`` (params.yaml's content) with each ``KEY=VALUE`` set, the value read as YAML, as
-    ``dvc exp run -S`` sets it: a key that is not there yet is added (the params check then judges it)."""
+    ``dvc exp run -S`` sets it (Hydra's override grammar): ``KEY=`` overrides a key params.yaml has,
+    ``+KEY=`` adds one it has not, ``++KEY=`` does either; the params check then judges the values."""
     applied = copy.deepcopy(dict(document))
     for override in overrides:
         key, _, text = override.partition("=")
-        *sections, last = key.split(".")
+        key = key.strip()
+        adds, forced = key.startswith("+"), key.startswith("++")
+        path = key.lstrip("+")
+        *sections, last = path.split(".")
         node = applied
         for depth, section in enumerate(sections):
+            if section not in node and not adds:
+                raise ParamsError(f"-S {override!r}: params.yaml has no {'.'.join(sections[: depth + 1])}; {ADD_HINT}")
             node = node.setdefault(section, {})
             if not isinstance(node, dict):
                 raise ParamsError(f"-S {override!r}: {'.'.join(sections[: depth + 1])} is not a section")
+        if last not in node and not adds:
+            raise ParamsError(f"-S {override!r}: params.yaml has no {path}; {ADD_HINT}")
+        if last in node and adds and not forced:
+            raise ParamsError(f"-S {override!r}: params.yaml has {path} already; -S {path}=... overrides it")
         try:
             node[last] = yaml.safe_load(text)
         except yaml.YAMLError as error:

@@ -77,6 +77,10 @@ ENCODER_MARGIN_PAGE = "docs/experiments/encoder-margin.md"
 ENCODER_MARGIN_RUNS = "reports/trials/encoder_margin.files.json:"  # seed<N>_margin<M>.{embeddings,training}.json
 ROUND2_PPO_PAGE = "docs/experiments/round2-ppo.md"
 ROUND2_PPO_RUNS = "reports/trials/round2_ppo.files.json:seed*/eval"  # each seed's reports/eval, beside its agents/
+# PPO's generated agent alone (the other curricula cut to one rollout, not evaluated), one folder an arm
+ROUND2_GENERATED_RUNS = "reports/trials/round2_generated.files.json:{arm}/seed*/eval"
+ROUND2_SAMPLING_PAGE = "docs/experiments/round2-sampling.md"
+ROUND2_STEPS_PAGE = "docs/experiments/round2-ppo-steps.md"
 BENCH_FILE = "reports/bench/{what}.json"  # `python -m pipeline bench <what> --save`
 PERFORMANCE_PAGE = "docs/performance.md"
 
@@ -496,6 +500,46 @@ def development_paired_block(runs_pattern: str) -> Callable[[Records], str]:
     return make
 
 
+def generated_arm(records: Records, arm: str) -> dict[str, Path]:
+    """One arm of the generated-only development runs (``weight3``, ``steps204800``), by seed. The arm
+    ``weight1`` (PPO's defaults) starts with the seeds of round 2's PPO run, whose generated agents
+    trained with the same code, params and encoders (the other curricula cut short change no generated
+    agent)."""
+    runs = records.run_folders(ROUND2_GENERATED_RUNS.format(arm=arm))
+    if arm == "weight1":
+        full = records.run_folders(ROUND2_PPO_RUNS)
+        seeds = {run_seed(folder) for folder in full.values()}
+        runs = {**full, **{label: f for label, f in runs.items() if run_seed(f) not in seeds}}
+    return dict(sorted(runs.items(), key=lambda item: run_seed(item[1])))
+
+
+def generated_arms_budget_block(arms: dict[str, str]) -> Callable[[Records], str]:
+    """The generated agents of each arm (label -> arm): steps, envs, network, wall time."""
+
+    def make(records: Records) -> str:
+        return budgets_table(
+            {
+                f"{label}, {folder.parent.name}": {"generated": kept_agents(folder)["generated"]}
+                for arm, label in arms.items()
+                for folder in generated_arm(records, arm).values()
+            }
+        )
+
+    return make
+
+
+def generated_arm_paired_block(arm: str, against: str) -> Callable[[Records], str]:
+    """One arm's generated agents against another's, paired by seed and path (the seeds both have)."""
+
+    def make(records: Records) -> str:
+        ours, theirs = generated_arm(records, arm), generated_arm(records, against)
+        seeds = {run_seed(folder) for folder in ours.values()} & {run_seed(folder) for folder in theirs.values()}
+        ours, theirs = ({k: f for k, f in side.items() if run_seed(f) in seeds} for side in (ours, theirs))
+        return paired_table(paired_summary(ours, theirs, curricula=["generated"]))
+
+    return make
+
+
 @dataclass(frozen=True)
 class Block:
     """One block: the page it is on, its marker's name, the function that makes it."""
@@ -546,6 +590,17 @@ BLOCKS: tuple[Block, ...] = (
     Block(ROUND2_PPO_PAGE, "round2-ppo-budget", development_budget_block(ROUND2_PPO_RUNS, "PPO")),
     Block(ROUND2_PPO_PAGE, "round2-ppo", lambda r: per_path_table(per_path_summary(r.run_folders(ROUND2_PPO_RUNS)))),
     Block(ROUND2_PPO_PAGE, "round2-ppo-paired", development_paired_block(ROUND2_PPO_RUNS)),
+    Block(
+        ROUND2_SAMPLING_PAGE,
+        "round2-sampling-budget",
+        generated_arms_budget_block({"weight1": "PPO, weight 1", "weight3": "PPO, weight 3"}),
+    ),
+    Block(ROUND2_SAMPLING_PAGE, "round2-sampling-paired", generated_arm_paired_block("weight3", "weight1")),
+    Block(
+        ROUND2_SAMPLING_PAGE,
+        "round2-sampling",
+        lambda r: per_path_table(per_path_summary(generated_arm(r, "weight3"))),
+    ),
 )
 
 

@@ -9,7 +9,7 @@ import json
 import re
 import subprocess
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -210,17 +210,20 @@ def trained_on(folder: Path) -> str | None:
     return None
 
 
-def paths_tables(runs: dict[str, Path]) -> dict[str, dict[str, pd.DataFrame]]:
-    """Curriculum -> run label -> its ``paths.csv``, for every curriculum that each run flew."""
+def paths_tables(runs: dict[str, Path], curricula: Iterable[str] | None = None) -> dict[str, dict[str, pd.DataFrame]]:
+    """Curriculum -> run label -> its ``paths.csv``, for every curriculum (of ``curricula`` if given)
+    that each run flew."""
     if not runs:
         raise CompareError("no runs given: name the reports/eval folders of the seeds")
+    wanted = None if curricula is None else set(curricula)
     tables: dict[str, dict[str, pd.DataFrame]] = {}
     for label, folder in runs.items():
         found = sorted(Path(folder).glob(f"*/{PATHS_FILE}"))
         if not found:
             raise CompareError(f"{folder} has no <curriculum>/{PATHS_FILE}: give a run's reports/eval folder")
         for file in found:
-            tables.setdefault(file.parent.name, {})[label] = pd.read_csv(file)
+            if wanted is None or file.parent.name in wanted:
+                tables.setdefault(file.parent.name, {})[label] = pd.read_csv(file)
     for curriculum, by_run in tables.items():
         missing = [label for label in runs if label not in by_run]
         if missing:

@@ -4,6 +4,7 @@ language never trained on beside the same routes in the agent's own."""
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -297,18 +298,18 @@ def zero_shot_summary(runs: dict[str, Path], language: str) -> dict:
     return out
 
 
-def paired_summary(runs: dict[str, Path], baseline: dict[str, Path]) -> dict:
+def paired_summary(runs: dict[str, Path], baseline: dict[str, Path], curricula: Iterable[str] | None = None) -> dict:
     """Per curriculum and suite that both flew, ``runs`` against ``baseline`` (label -> a run's
     ``reports/eval`` folder, the same seeds in the same order): each one's mean faithful success and
     success, and their difference paired by seed and path (run ``i`` of one against run ``i`` of the
     other, path by path), with its interval (:func:`~pipeline.results.statistics.suite_estimates` of
-    the differences: two-level for drawn paths)."""
+    the differences: two-level for drawn paths); only ``curricula`` if given."""
     if len(runs) != len(baseline):
         raise CompareError(
             f"a paired difference needs as many runs on each side, the same seeds in the same order: "
             f"{len(runs)} against {len(baseline)}"
         )
-    ours, theirs = paths_tables(runs), paths_tables(baseline)
+    ours, theirs = paths_tables(runs, curricula), paths_tables(baseline, curricula)
     out: dict = {"runs": list(runs), "baseline": list(baseline), "curricula": {}}
     for curriculum in (c for c in ours if c in theirs):
         for name in ours[curriculum][next(iter(runs))].suite.unique():

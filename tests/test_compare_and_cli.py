@@ -1032,6 +1032,15 @@ def test_a_paired_difference_pairs_seed_with_seed_and_path_with_path(tmp_path, c
     assert 0 <= low < 0.075 < high <= 0.1  # the draw of the paths: some resamples hold the unshifted one more
     with pytest.raises(CompareError, match="as many runs on each side"):
         paired_summary(runs, dict(list(baseline.items())[:2]))
+    # a baseline run that also flew another curriculum: refused, unless the curricula to pair are named
+    (tmp_path / "old0" / "multi").mkdir()
+    pd.DataFrame([{"suite": "seen", "path": "p", "success_rate": 1.0, "faithful_rate": 1.0, "episodes": 1}]).to_csv(
+        tmp_path / "old0" / "multi" / "paths.csv", index=False
+    )
+    with pytest.raises(CompareError, match="multi: no paths.csv in old1, old2"):
+        paired_summary(runs, baseline)
+    assert list(paired_summary(runs, baseline, curricula=["telugu"])["curricula"]) == ["telugu"]
+    (tmp_path / "old0" / "multi" / "paths.csv").unlink()
     assert main(["compare", "--against", str(tmp_path / "old0")]) == 2
     assert "--against pairs runs with those of --per-path" in capsys.readouterr().err
     folders = [str(folder) for folder in runs.values()]

@@ -513,28 +513,37 @@ def generated_arm(records: Records, arm: str) -> dict[str, Path]:
     return dict(sorted(runs.items(), key=lambda item: run_seed(item[1])))
 
 
-def generated_arms_budget_block(arms: dict[str, str]) -> Callable[[Records], str]:
-    """The generated agents of each arm (label -> arm): steps, envs, network, wall time."""
+def generated_arms_budget_block(arms: dict[str, str], reference: bool = False) -> Callable[[Records], str]:
+    """The generated agents of each arm (arm -> label): steps, envs, network, wall time; with
+    ``reference``, the reference run's generated agent (SAC, seed 0, today's defaults) below them."""
 
     def make(records: Records) -> str:
-        return budgets_table(
-            {
-                f"{label}, {folder.parent.name}": {"generated": kept_agents(folder)["generated"]}
-                for arm, label in arms.items()
-                for folder in generated_arm(records, arm).values()
-            }
-        )
+        agents = {
+            f"{label}, {folder.parent.name}": {"generated": kept_agents(folder)["generated"]}
+            for arm, label in arms.items()
+            for folder in generated_arm(records, arm).values()
+        }
+        if reference:
+            agents["SAC, seed0 (the reference run)"] = {"generated": reference_agents(records)["generated"]}
+        return budgets_table(agents)
 
     return make
 
 
 def generated_arm_paired_block(arm: str, against: str) -> Callable[[Records], str]:
-    """One arm's generated agents against another's, paired by seed and path (the seeds both have)."""
+    """One arm's generated agents against another's, paired by seed and path (the seeds both have);
+    ``against="reference"``: seed 0 against the reference run (SAC, today's defaults, ``reports/eval``)."""
 
     def make(records: Records) -> str:
-        ours, theirs = generated_arm(records, arm), generated_arm(records, against)
-        seeds = {run_seed(folder) for folder in ours.values()} & {run_seed(folder) for folder in theirs.values()}
-        ours, theirs = ({k: f for k, f in side.items() if run_seed(f) in seeds} for side in (ours, theirs))
+        ours = generated_arm(records, arm)
+        if against == "reference":
+            theirs = {REFERENCE_EVAL: records.root / REFERENCE_EVAL}
+            seeds = {0}
+        else:
+            theirs = generated_arm(records, against)
+            seeds = {run_seed(f) for f in ours.values()} & {run_seed(f) for f in theirs.values()}
+            theirs = {label: f for label, f in theirs.items() if run_seed(f) in seeds}
+        ours = {label: f for label, f in ours.items() if run_seed(f) in seeds}
         return paired_table(paired_summary(ours, theirs, curricula=["generated"]))
 
     return make
@@ -596,6 +605,19 @@ BLOCKS: tuple[Block, ...] = (
         generated_arms_budget_block({"weight1": "PPO, weight 1", "weight3": "PPO, weight 3"}),
     ),
     Block(ROUND2_SAMPLING_PAGE, "round2-sampling-paired", generated_arm_paired_block("weight3", "weight1")),
+    Block(
+        ROUND2_STEPS_PAGE,
+        "round2-ppo-steps-budget",
+        generated_arms_budget_block(
+            {"weight1": "PPO's defaults", "steps1015808": "PPO, twice its steps"}, reference=True
+        ),
+    ),
+    Block(ROUND2_STEPS_PAGE, "round2-ppo-steps-paired", generated_arm_paired_block("steps1015808", "weight1")),
+    Block(
+        ROUND2_STEPS_PAGE,
+        "round2-ppo-steps",
+        lambda r: per_path_table(per_path_summary(generated_arm(r, "steps1015808"))),
+    ),
     Block(
         ROUND2_SAMPLING_PAGE,
         "round2-sampling",

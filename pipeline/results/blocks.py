@@ -501,7 +501,7 @@ def development_paired_block(runs_pattern: str) -> Callable[[Records], str]:
 
 
 def generated_arm(records: Records, arm: str) -> dict[str, Path]:
-    """One arm of the generated-only development runs (``weight3``, ``steps204800``), by seed. The arm
+    """One arm of the generated-only development runs (``weight3``, ``steps1015808``), by seed. The arm
     ``weight1`` (PPO's defaults) starts with the seeds of round 2's PPO run, whose generated agents
     trained with the same code, params and encoders (the other curricula cut short change no generated
     agent)."""
@@ -531,19 +531,12 @@ def generated_arms_budget_block(arms: dict[str, str], reference: bool = False) -
 
 
 def generated_arm_paired_block(arm: str, against: str) -> Callable[[Records], str]:
-    """One arm's generated agents against another's, paired by seed and path (the seeds both have);
-    ``against="reference"``: seed 0 against the reference run (SAC, today's defaults, ``reports/eval``)."""
+    """One arm's generated agents against another's, paired by seed and path (the seeds both have)."""
 
     def make(records: Records) -> str:
-        ours = generated_arm(records, arm)
-        if against == "reference":
-            theirs = {REFERENCE_EVAL: records.root / REFERENCE_EVAL}
-            seeds = {0}
-        else:
-            theirs = generated_arm(records, against)
-            seeds = {run_seed(f) for f in ours.values()} & {run_seed(f) for f in theirs.values()}
-            theirs = {label: f for label, f in theirs.items() if run_seed(f) in seeds}
-        ours = {label: f for label, f in ours.items() if run_seed(f) in seeds}
+        ours, theirs = generated_arm(records, arm), generated_arm(records, against)
+        seeds = {run_seed(f) for f in ours.values()} & {run_seed(f) for f in theirs.values()}
+        ours, theirs = ({label: f for label, f in side.items() if run_seed(f) in seeds} for side in (ours, theirs))
         return paired_table(paired_summary(ours, theirs, curricula=["generated"]))
 
     return make
@@ -606,6 +599,11 @@ BLOCKS: tuple[Block, ...] = (
     ),
     Block(ROUND2_SAMPLING_PAGE, "round2-sampling-paired", generated_arm_paired_block("weight3", "weight1")),
     Block(
+        ROUND2_SAMPLING_PAGE,
+        "round2-sampling",
+        lambda r: per_path_table(per_path_summary(generated_arm(r, "weight3"))),
+    ),
+    Block(
         ROUND2_STEPS_PAGE,
         "round2-ppo-steps-budget",
         generated_arms_budget_block(
@@ -617,11 +615,6 @@ BLOCKS: tuple[Block, ...] = (
         ROUND2_STEPS_PAGE,
         "round2-ppo-steps",
         lambda r: per_path_table(per_path_summary(generated_arm(r, "steps1015808"))),
-    ),
-    Block(
-        ROUND2_SAMPLING_PAGE,
-        "round2-sampling",
-        lambda r: per_path_table(per_path_summary(generated_arm(r, "weight3"))),
     ),
 )
 
